@@ -1,0 +1,43 @@
+"""beamcart: a cantilever beam carrying a traversing spring-mass cart.
+
+Model, simulation and vibration suppression by internal resonance, after the thesis
+"Vibration Suppression in a Traversing Mass Cantilever Beam System". All quantities are
+nondimensional (eq. 2.1); :class:`Physical` converts from SI.
+"""
+
+from __future__ import annotations
+
+from .basis import Basis as Basis
+from .basis import cantilever as cantilever
+from .control import ConstantGains as ConstantGains
+from .motion import ConstantDeceleration as ConstantDeceleration
+from .motion import Stationary as Stationary
+from .motion import Tabulated as Tabulated
+from .motion import Trapezoid as Trapezoid
+from .motion import from_callable as from_callable
+from .params import Physical as Physical
+from .params import Scales as Scales
+from .params import System as System
+from .result import Initial as Initial
+from .result import Result as Result
+from .simulate import simulate as simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Basis",
+    "ConstantDeceleration",
+    "ConstantGains",
+    "Initial",
+    "Physical",
+    "Result",
+    "Scales",
+    "Stationary",
+    "System",
+    "Tabulated",
+    "Trapezoid",
+    "__version__",
+    "cantilever",
+    "from_callable",
+    "simulate",
+]

@@ -1,0 +1,335 @@
+"""Prescribed cart motion s(t) (thesis Figs. 3.1, 3.5, 4.1).
+
+Every profile is stored as a piecewise polynomial (breakpoints + ascending-power coefficients),
+so that one compiled routine, :func:`_pp_eval`, evaluates s, s' and s'' inside the right-hand
+side whatever the profile. The same representation carries the controller's gain schedules.
+Outside its breakpoints a piecewise polynomial is *held*: the value at the nearest end, with zero
+derivatives (the cart rests there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numba import njit
+from scipy.interpolate import CubicSpline
+
+from .params import _check_real
+
+__all__ = [
+    "ConstantDeceleration",
+    "Motion",
+    "Stationary",
+    "Tabulated",
+    "Trapezoid",
+    "from_callable",
+]
+
+_CONT_TOL = 1e-9  # allowed jump of s or s' at a breakpoint ("no teleporting")
+
+
+@njit(cache=True)
+def _pp_eval(breaks: np.ndarray, coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
+    """Evaluate a piecewise polynomial and its first two derivatives at ``t``.
+
+    ``coeffs[k, j, c]`` multiplies ``(t - breaks[k])**j`` on piece ``k`` for channel ``c``.
+    ``out[0, c]``, ``out[1, c]``, ``out[2, c]`` receive value, first and second derivative.
+    """
+    npieces, order, nch = coeffs.shape
+    hold = False
+    if t <= breaks[0]:
+        k = 0
+        tau = 0.0
+        hold = t < breaks[0]
+    elif t >= breaks[npieces]:
+        k = npieces - 1
+        tau = breaks[npieces] - breaks[k]
+        hold = t > breaks[npieces]
+    else:
+        k = np.searchsorted(breaks, t, side="right") - 1
+        tau = t - breaks[k]
+    for c in range(nch):
+        v = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        for j in range(order - 1, -1, -1):  # Horner for value and both derivatives
+            d2 = d2 * tau + 2.0 * d1
+            d1 = d1 * tau + v
+            v = v * tau + coeffs[k, j, c]
+        out[0, c] = v
+        if hold:
+            out[1, c] = 0.0
+            out[2, c] = 0.0
+        else:
+            out[1, c] = d1
+            out[2, c] = d2
+
+
+@njit(cache=True)
+def _pp_table(breaks: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Array (3, len(t), channels) of values and derivatives at many times."""
+    out = np.empty((3, t.size, coeffs.shape[2]))
+    tmp = np.empty((3, coeffs.shape[2]))
+    for a in range(t.size):
+        _pp_eval(breaks, coeffs, t[a], tmp)
+        out[:, a, :] = tmp
+    return out
+
+
+def _check_piecewise(breaks: np.ndarray, coeffs: np.ndarray, what: str) -> None:
+    """Breakpoints ordered, s and s' continuous, s inside [0, 1]."""
+    if np.any(np.diff(breaks) <= 0):
+        raise ValueError(f"{what}: times must be strictly increasing")
+    if not (np.all(np.isfinite(breaks)) and np.all(np.isfinite(coeffs))):
+        raise ValueError(f"{what}: times and positions must be finite")
+    # continuity at interior breakpoints: left piece evaluated at its right end
+    for k in range(1, breaks.size - 1):
+        h = breaks[k] - breaks[k - 1]
+        left = np.array([sum(coeffs[k - 1, j, 0] * h**j for j in range(coeffs.shape[1])),
+                         sum(j * coeffs[k - 1, j, 0] * h ** (j - 1)
+                             for j in range(1, coeffs.shape[1]))])
+        right = np.array([coeffs[k, 0, 0], coeffs[k, 1, 0] if coeffs.shape[1] > 1 else 0.0])
+        if np.any(np.abs(left - right) > _CONT_TOL):
+            raise ValueError(
+                f"{what}: position or speed jumps at t = {breaks[k]:g} (the cart cannot teleport)"
+            )
+    # s in [0, 1] everywhere: dense sampling of every piece plus the breakpoints
+    tt = np.concatenate([np.linspace(breaks[k], breaks[k + 1], 65)
+                         for k in range(breaks.size - 1)])
+    s = _pp_table(breaks, coeffs, tt)[0, :, 0]
+    bad = np.flatnonzero((s < -1e-12) | (s > 1.0 + 1e-12))
+    if bad.size:
+        i = bad[0]
+        raise ValueError(
+            f"{what}: cart position s = {s[i]:.6g} at t = {tt[i]:.6g} leaves the beam; "
+            "s must stay in [0, 1]"
+        )
+
+
+class Motion:
+    """Base class of cart-motion profiles: a validated piecewise polynomial s(t).
+
+    Subclasses set ``breaks`` (piece start times plus the final time) and ``coeffs``
+    (``(pieces, order, 1)``, ascending powers of ``t - breaks[k]``) in ``__post_init__``.
+    """
+
+    breaks: np.ndarray
+    coeffs: np.ndarray
+
+    def _set_piecewise(self, breaks: Any, coeffs: Any) -> None:
+        b = np.ascontiguousarray(breaks, dtype=float)
+        c = np.ascontiguousarray(coeffs, dtype=float)
+        if c.ndim == 2:
+            c = c[:, :, None]
+        _check_piecewise(b, c, type(self).__name__)
+        object.__setattr__(self, "breaks", b)
+        object.__setattr__(self, "coeffs", c)
+
+    @property
+    def t_end(self) -> float:
+        """Time after which the profile is held (the cart rests)."""
+        return float(self.breaks[-1])
+
+    def __call__(self, t: float | np.ndarray) -> tuple[Any, Any, Any]:
+        """``(s, s', s'')`` at time(s) ``t``."""
+        ta = np.asarray(t, dtype=float)
+        tab = _pp_table(self.breaks, self.coeffs, np.atleast_1d(ta).ravel())[:, :, 0]
+        if ta.ndim == 0:
+            return float(tab[0, 0]), float(tab[1, 0]), float(tab[2, 0])
+        return tab[0].reshape(ta.shape), tab[1].reshape(ta.shape), tab[2].reshape(ta.shape)
+
+    def position(self, t: float | np.ndarray) -> Any:
+        """s(t)."""
+        return self(t)[0]
+
+    def speed(self, t: float | np.ndarray) -> Any:
+        """s'(t)."""
+        return self(t)[1]
+
+    def acceleration(self, t: float | np.ndarray) -> Any:
+        """s''(t)."""
+        return self(t)[2]
+
+    def ends_at_rest(self) -> bool:
+        """True if s' and s'' vanish at ``t_end`` (holding beyond it is then exact)."""
+        _, v, _ = self(self.t_end)
+        return abs(v) < 1e-12
+
+    def to_dict(self) -> dict[str, Any]:
+        """Parameters as a plain dict with a ``kind`` key (config form)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Trapezoid(Motion):
+    """Accelerate, cruise, decelerate (Figs. 3.1/4.1): s0 -> s1, at rest at both ends.
+
+    Constant acceleration on ``[0, t1]``, constant speed to ``t2``, constant deceleration to
+    rest at ``t3``; held at ``s1`` afterwards. The cruise speed is ``2 (s1 - s0) /
+    (t3 + t2 - t1)``; the defaults (the thesis gives no numbers) give 1/300.
+    ``t1 == t2`` is allowed (a triangular speed profile).
+    """
+
+    s0: float = 0.0
+    s1: float = 1.0
+    t1: float = 100.0
+    t2: float = 300.0
+    t3: float = 400.0
+    breaks: np.ndarray = field(init=False, repr=False, compare=False)
+    coeffs: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        s0 = _check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
+        s1 = _check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
+        t1 = _check_real("motion.t1", self.t1, lo=0.0, lo_open=True)
+        t2 = _check_real("motion.t2", self.t2, lo=t1)
+        t3 = _check_real("motion.t3", self.t3, lo=t2, lo_open=True)
+        v = 2.0 * (s1 - s0) / (t3 + t2 - t1)
+        a, d = v / t1, v / (t3 - t2)
+        sa = s0 + 0.5 * a * t1**2
+        sb = sa + v * (t2 - t1)
+        breaks = [0.0, t1]
+        coeffs = [[s0, 0.0, 0.5 * a]]
+        if t2 > t1:
+            breaks.append(t2)
+            coeffs.append([sa, v, 0.0])
+        breaks.append(t3)
+        coeffs.append([sb, v, -0.5 * d])
+        self._set_piecewise(breaks, coeffs)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "trapezoid", "s0": self.s0, "s1": self.s1,
+                "t1": self.t1, "t2": self.t2, "t3": self.t3}
+
+
+@dataclass(frozen=True)
+class ConstantDeceleration(Motion):
+    """Start at s0 with speed ``2 (s1 - s0) / T``, decelerate uniformly to rest at s1 at T.
+
+    The deceleration is ``a = 2 (s1 - s0) / T^2`` (Fig. 3.5). ``T`` from 7 to 407 gives the
+    thesis's range of s'' from -0.0408 to -1.2074e-5 (Fig. 3.6).
+    """
+
+    s0: float = 0.0
+    s1: float = 1.0
+    T: float = 400.0
+    breaks: np.ndarray = field(init=False, repr=False, compare=False)
+    coeffs: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        s0 = _check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
+        s1 = _check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
+        T = _check_real("motion.T", self.T, lo=0.0, lo_open=True)
+        dist = s1 - s0
+        self._set_piecewise([0.0, T], [[s0, 2.0 * dist / T, -dist / T**2]])
+
+    @property
+    def deceleration(self) -> float:
+        """``s''`` (constant, negative for s1 > s0)."""
+        return -2.0 * (self.s1 - self.s0) / self.T**2
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "constant_deceleration", "s0": self.s0, "s1": self.s1, "T": self.T}
+
+
+@dataclass(frozen=True)
+class Stationary(Motion):
+    """The cart at rest at ``s`` for all time."""
+
+    s: float = 1.0
+    breaks: np.ndarray = field(init=False, repr=False, compare=False)
+    coeffs: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        s = _check_real("motion.s", self.s, lo=0.0, hi=1.0)
+        self._set_piecewise([0.0, 1.0], [[s, 0.0]])
+
+    @property
+    def t_end(self) -> float:
+        return 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "stationary", "s": self.s}
+
+
+@dataclass(frozen=True, eq=False)
+class Tabulated(Motion):
+    """A user profile from samples ``(t_i, s_i)``, interpolated by a C2 cubic spline.
+
+    Parameters
+    ----------
+    t, s : sequence of float
+        Strictly increasing times and positions in [0, 1] (at least 4 samples).
+    bc : {"clamped", "not-a-knot", "natural"}
+        Spline end conditions; ``"clamped"`` (default) starts and ends at rest.
+    """
+
+    t: tuple[float, ...]
+    s: tuple[float, ...]
+    bc: str = "clamped"
+    breaks: np.ndarray = field(init=False, repr=False)
+    coeffs: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        try:
+            t = np.asarray(self.t, dtype=float).ravel()
+            s = np.asarray(self.s, dtype=float).ravel()
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"motion.t / motion.s must be arrays of numbers ({exc})") from None
+        if t.size != s.size or t.size < 4:
+            raise ValueError(
+                f"motion.t and motion.s need the same length >= 4 (got {t.size} and {s.size})"
+            )
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(s))):
+            raise ValueError("motion.t / motion.s must be finite")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("motion.t must be strictly increasing")
+        if self.bc not in ("clamped", "not-a-knot", "natural"):
+            raise ValueError(f"motion.bc = {self.bc!r} is not one of clamped, not-a-knot, natural")
+        object.__setattr__(self, "t", tuple(t.tolist()))
+        object.__setattr__(self, "s", tuple(s.tolist()))
+        spl = CubicSpline(t, s, bc_type=self.bc)
+        # scipy stores descending powers c[3-j, k]; convert to ascending (pieces, order)
+        coeffs = spl.c[::-1].T.copy()
+        self._set_piecewise(spl.x, coeffs)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "table", "t": list(self.t), "s": list(self.s), "bc": self.bc}
+
+
+def from_callable(fun: Callable[[np.ndarray], Any], t_end: float, num: int = 2001,
+                  bc: str = "clamped") -> Tabulated:
+    """Sample a user function ``s = fun(t)`` on ``[0, t_end]`` and spline it (:class:`Tabulated`).
+
+    ``num`` samples are taken; the spline's derivatives supply s' and s''.
+    """
+    t_end = _check_real("t_end", t_end, lo=0.0, lo_open=True)
+    if isinstance(num, bool) or not isinstance(num, int) or num < 4:
+        raise ValueError(f"num = {num!r} must be an integer >= 4")
+    t = np.linspace(0.0, t_end, num)
+    s = np.asarray(fun(t), dtype=float)
+    if s.shape != t.shape:
+        s = np.array([float(fun(float(ti))) for ti in t])
+    if not np.all(np.isfinite(s)):
+        raise ValueError("the motion callable returned non-finite positions")
+    return Tabulated(t=tuple(t), s=tuple(s), bc=bc)
+
+
+def _motion_from_dict(d: dict[str, Any]) -> Motion:
+    """Inverse of ``Motion.to_dict``."""
+    kinds: dict[str, type] = {
+        "trapezoid": Trapezoid,
+        "constant_deceleration": ConstantDeceleration,
+        "stationary": Stationary,
+        "table": Tabulated,
+    }
+    d = dict(d)
+    kind = d.pop("kind", "trapezoid")
+    if kind not in kinds:
+        raise ValueError(f"motion.kind = {kind!r} is not one of {', '.join(kinds)}")
+    return kinds[kind](**d)  # type: ignore[no-any-return]
+
+

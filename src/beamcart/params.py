@@ -1,0 +1,203 @@
+"""System parameters and the SI <-> nondimensional converter (thesis eq. 2.1).
+
+Everything in beamcart is nondimensional: lengths are divided by the beam length ``l``,
+the cart mass by the beam mass ``rho A l``, and time by ``tau = sqrt(rho A l^4 / (E I_z))``.
+Frequencies are angular, in radians per unit nondimensional time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["FORMULATIONS", "MAX_MODES", "Physical", "Scales", "System"]
+
+#: Names accepted for :attr:`System.formulation`.
+FORMULATIONS = ("lagrangian", "thesis")
+#: Largest number of Galerkin modes supported (the basis is tested to this many).
+MAX_MODES = 16
+
+
+def _check_real(name: str, value: Any, *, lo: float | None = None, hi: float | None = None,
+                lo_open: bool = False, hi_open: bool = False) -> float:
+    """Return ``value`` as a float after checking it is a finite real in the given range.
+
+    The error message names the parameter, its value and the allowed range.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {v!r}")
+    lo_bad = lo is not None and (v <= lo if lo_open else v < lo)
+    hi_bad = hi is not None and (v >= hi if hi_open else v > hi)
+    if lo_bad or hi_bad:
+        left = "(" if lo_open else "["
+        right = ")" if hi_open else "]"
+        lo_s = "-inf" if lo is None else f"{lo:g}"
+        hi_s = "inf" if hi is None else f"{hi:g}"
+        raise ValueError(f"{name} = {v!r} is outside the allowed range {left}{lo_s}, {hi_s}{right}")
+    return v
+
+
+@dataclass(frozen=True, kw_only=True)
+class System:
+    """The beam + spring-mass system, nondimensional (thesis eq. 2.1, 2.12).
+
+    Parameters
+    ----------
+    m : float
+        Mass ratio ``m_cart / (rho A l)``, > 0. The thesis uses 0.1 (Ch. 3) and 1 (Ch. 4).
+    omega_p, omega_q : float
+        Natural frequencies of the mass on its springs along (p) and across (q) the beam,
+        ``omega_p^2 = k_p rho A l^4 / (m E I_z)``; rad per unit time, > 0.
+    p_e, q_e : float
+        Equilibrium positions of the mass relative to the cart (eq. 2.12), in units of ``l``.
+    n_modes : int
+        Number of clamped-free Galerkin modes, 1..16 (the thesis uses 4).
+    formulation : {"lagrangian", "thesis"}
+        ``"lagrangian"`` (default): the Lagrange equations of the discretised Lagrangian (2.11),
+        energy-consistent. ``"thesis"``: the printed equations (2.30)-(2.32)/(3.7)-(3.9), which
+        drop the slope-variation terms of the beam rows. See ``docs/model.md``.
+
+    The defaults ``omega_p = 12``, ``omega_q = 8`` are the *detuned* set used for the
+    non-resonant case (Fig. 4.2); the resonant cases schedule the gains along the path.
+    """
+
+    m: float = 1.0
+    omega_p: float = 12.0
+    omega_q: float = 8.0
+    p_e: float = 0.0
+    q_e: float = 0.0
+    n_modes: int = 4
+    formulation: str = "lagrangian"
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "m", _check_real("m", self.m, lo=0.0, lo_open=True, hi=1e6))
+        set_(self, "omega_p", _check_real("omega_p", self.omega_p, lo=0.0, lo_open=True, hi=1e6))
+        set_(self, "omega_q", _check_real("omega_q", self.omega_q, lo=0.0, lo_open=True, hi=1e6))
+        set_(self, "p_e", _check_real("p_e", self.p_e, lo=-1.0, hi=1.0))
+        set_(self, "q_e", _check_real("q_e", self.q_e, lo=-1.0, hi=1.0))
+        n = self.n_modes
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_MODES:
+            raise ValueError(f"n_modes = {n!r} must be an integer in [1, {MAX_MODES}]")
+        if self.formulation not in FORMULATIONS:
+            raise ValueError(
+                f"formulation = {self.formulation!r} is not one of {', '.join(FORMULATIONS)}"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (for configs and NetCDF attributes)."""
+        return {
+            "m": self.m,
+            "omega_p": self.omega_p,
+            "omega_q": self.omega_q,
+            "p_e": self.p_e,
+            "q_e": self.q_e,
+            "n_modes": self.n_modes,
+            "formulation": self.formulation,
+        }
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Reference scales that make the problem nondimensional (eq. 2.1).
+
+    Attributes
+    ----------
+    length : float
+        Beam length ``l`` [m].
+    time : float
+        ``tau = sqrt(rho A l^4 / (E I_z))`` [s]; nondimensional time is ``t / tau``.
+    mass : float
+        Beam mass ``rho A l`` [kg].
+    """
+
+    length: float
+    time: float
+    mass: float
+
+    def time_to_si(self, t: Any) -> Any:
+        """Nondimensional time -> seconds."""
+        return t * self.time
+
+    def time_from_si(self, t_s: Any) -> Any:
+        """Seconds -> nondimensional time."""
+        return t_s / self.time
+
+    def frequency_to_si(self, omega: Any) -> Any:
+        """Nondimensional angular frequency -> rad/s."""
+        return omega / self.time
+
+    def frequency_from_si(self, omega_si: Any) -> Any:
+        """Angular frequency in rad/s -> nondimensional."""
+        return omega_si * self.time
+
+    def length_to_si(self, x: Any) -> Any:
+        """Nondimensional length -> metres."""
+        return x * self.length
+
+
+@dataclass(frozen=True, kw_only=True)
+class Physical:
+    """Physical (SI) description of the system; :meth:`to_system` applies eq. (2.1).
+
+    Parameters
+    ----------
+    length : float
+        Beam length ``l`` [m].
+    area : float
+        Cross-section area ``A`` [m^2].
+    density : float
+        Volume density ``rho`` [kg/m^3].
+    inertia : float
+        Second moment of area ``I_z`` [m^4].
+    modulus : float
+        Young's modulus ``E`` [Pa].
+    mass : float
+        Mass carried by the cart [kg].
+    k_p, k_q : float
+        Spring stiffnesses along and across the beam [N/m].
+    p_e, q_e : float
+        Equilibrium offsets of the mass [m].
+    """
+
+    length: float
+    area: float
+    density: float
+    inertia: float
+    modulus: float
+    mass: float
+    k_p: float
+    k_q: float
+    p_e: float = 0.0
+    q_e: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("length", "area", "density", "inertia", "modulus", "mass", "k_p", "k_q"):
+            _check_real(name, getattr(self, name), lo=0.0, lo_open=True)
+        for name in ("p_e", "q_e"):
+            _check_real(name, getattr(self, name))
+
+    def scales(self) -> Scales:
+        """The reference length, time and mass of eq. (2.1)."""
+        l = self.length
+        rho_a = self.density * self.area
+        tau = math.sqrt(rho_a * l**4 / (self.modulus * self.inertia))
+        return Scales(length=l, time=tau, mass=rho_a * l)
+
+    def to_system(self, *, n_modes: int = 4, formulation: str = "lagrangian") -> System:
+        """The nondimensional :class:`System` (eq. 2.1)."""
+        sc = self.scales()
+        # omega^2 = k rho A l^4 / (m E I) = k tau^2 / m
+        return System(
+            m=self.mass / sc.mass,
+            omega_p=math.sqrt(self.k_p / self.mass) * sc.time,
+            omega_q=math.sqrt(self.k_q / self.mass) * sc.time,
+            p_e=self.p_e / sc.length,
+            q_e=self.q_e / sc.length,
+            n_modes=n_modes,
+            formulation=formulation,
+        )

@@ -1,0 +1,109 @@
+"""Clamped-free basis (thesis eqs. 2.33-2.36)."""
+
+import mpmath
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from beamcart.basis import cantilever, cantilever_roots
+
+
+def test_roots_match_published_values():
+    # Blevins, "Formulas for Natural Frequency and Mode Shape", Table 8-1 (clamped-free),
+    # lambda_i = 1.87510407, 4.69409113, 7.85475744, 10.99554073, 14.1371684; the thesis's
+    # k_4 = 10.995547073 (eq. 2.34) is a typo (SYSTEM.md sec. 2).
+    ref = [1.87510407, 4.69409113, 7.85475744, 10.99554073, 14.1371684]
+    assert_allclose(cantilever_roots(5), ref, atol=5e-9)
+
+
+def test_roots_solve_frequency_equation_to_machine_precision():
+    k = cantilever_roots(16)
+    # cos k cosh k + 1 = 0, scaled to stay O(1): cos k + 1/cosh k
+    assert np.max(np.abs(np.cos(k) + 1 / np.cosh(k))) < 1e-14
+    # asymptote (2i - 1) pi / 2 for large i
+    assert abs(k[-1] - 31 * np.pi / 2) < 1e-12
+
+
+def test_stiffness_diagonal_matches_brief():
+    # SYSTEM.md sec. 2: k_i^4 = 12.36236337, 485.5188185, 3806.546266, 14617.27331
+    k4 = cantilever(4).stiffness_matrix().diagonal()
+    assert_allclose(k4, [12.36236337, 485.5188185, 3806.546266, 14617.27331], rtol=1e-9)
+
+
+@pytest.mark.parametrize("n", [4, 12])
+def test_mass_and_stiffness_by_quadrature(n):
+    # Gauss-Legendre with 400 nodes integrates products of modes up to k ~ 40 to ~1e-13
+    b = cantilever(n)
+    x, w = np.polynomial.legendre.leggauss(400)
+    x = 0.5 * (x + 1.0)
+    w = 0.5 * w
+    phi = b.values(x)
+    ddphi = b.curvatures(x)
+    M = phi.T @ (w[:, None] * phi)
+    K = ddphi.T @ (w[:, None] * ddphi)
+    assert_allclose(M, b.mass_matrix(), atol=1e-9, rtol=0)
+    # relative to k_i^4 k_j^4 scale: off-diagonals vanish, diagonal equals k_i^4 to 1e-9
+    k4 = b.k**4
+    assert_allclose(np.diag(K), k4, rtol=1e-9)
+    off = K - np.diag(np.diag(K))
+    assert np.max(np.abs(off) / np.sqrt(np.outer(k4, k4))) < 1e-9
+
+
+def test_tip_values_and_clamped_end():
+    b = cantilever(16)
+    assert_allclose(b.values(1.0), 2.0 * (-1.0) ** np.arange(16), atol=1e-12)
+    assert_allclose(b.values(0.0), 0.0, atol=1e-15)
+    assert_allclose(b.slopes(0.0) / b.k, 0.0, atol=1e-14)
+    # free end: no moment, phi''(1) = 0 (relative to the k^2 scale)
+    assert_allclose(b.curvatures(1.0) / b.k**2, 0.0, atol=1e-12)
+
+
+def _printed_form_mp(k, x, d):
+    """The printed eq. (2.33) (with cos k_i, not cos k_1) evaluated in 60-digit arithmetic."""
+    with mpmath.workdps(60):
+        k = mpmath.mpf(k)
+        x = mpmath.mpf(x)
+        sigma = (mpmath.cos(k) + mpmath.cosh(k)) / (mpmath.sin(k) + mpmath.sinh(k))
+        f = [
+            lambda z: mpmath.cosh(z) - mpmath.cos(z) - sigma * (mpmath.sinh(z) - mpmath.sin(z)),
+            lambda z: mpmath.sinh(z) + mpmath.sin(z) - sigma * (mpmath.cosh(z) - mpmath.cos(z)),
+            lambda z: mpmath.cosh(z) + mpmath.cos(z) - sigma * (mpmath.sinh(z) + mpmath.sin(z)),
+        ][d]
+        return float(k**d * f(k * x))
+
+
+def test_stable_form_matches_high_precision_printed_form():
+    # roots from 60-digit findroot so that the reference does not inherit double-precision k
+    b = cantilever(16)
+    xs = np.linspace(0.0, 1.0, 23)
+    worst = 0.0
+    for i, k in enumerate(b.k):
+        with mpmath.workdps(60):
+            kk = mpmath.findroot(lambda z: mpmath.cos(z) * mpmath.cosh(z) + 1, k)
+        for d in range(3):
+            ours = b.eval(xs, d)[:, i]
+            ref = np.array([_printed_form_mp(kk, x, d) for x in xs])
+            worst = max(worst, float(np.max(np.abs(ours - ref))) / float(kk) ** d)
+    assert worst < 1e-10, worst
+
+
+def test_naive_double_precision_form_really_fails():
+    # documents why the stable form exists: the printed form in float64 loses everything
+    k = cantilever(16).k[-1]
+    x = 0.9
+    sigma = (np.cos(k) + np.cosh(k)) / (np.sin(k) + np.sinh(k))
+    naive = np.cosh(k * x) - np.cos(k * x) - sigma * (np.sinh(k * x) - np.sin(k * x))
+    ref = _printed_form_mp(k, x, 0)
+    assert abs(naive - ref) > 1e-6
+    assert abs(cantilever(16).values(x)[-1] - ref) < 1e-12
+
+
+@pytest.mark.parametrize("bad", [0, 17, 2.5, True, "4"])
+def test_bad_mode_count(bad):
+    with pytest.raises(ValueError, match="n_modes"):
+        cantilever(bad)
+
+
+def test_points_outside_beam_rejected():
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        cantilever(2).values(1.5)

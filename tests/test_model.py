@@ -1,0 +1,248 @@
+"""Equations of motion: SymPy derivation, printed equations, energy balance (thesis ch. 2-3)."""
+
+from functools import lru_cache
+
+import numpy as np
+import pytest
+import sympy as sp
+from numpy.testing import assert_allclose
+from scipy.integrate import solve_ivp
+
+from beamcart import ConstantGains, Stationary, System, Trapezoid
+from beamcart.basis import cantilever
+from beamcart.model import _power, make_kernel
+from beamcart.motion import Tabulated
+
+
+@lru_cache(maxsize=None)
+def _lagrange_equations(n: int):
+    """Lagrange equations of the discretised Lagrangian (2.11)-(2.13), with feedback forces.
+
+    The mode shapes enter as the printed closed form (2.33) in ``x``, evaluated at ``x = s(t)``,
+    so SymPy differentiates through s(t) itself and the check is independent of the kernel's
+    stable form. Returns a lambdified function of the numeric inputs -> (M, f) with M x'' = f.
+    """
+    t = sp.symbols("t")
+    m, wp2, wq2, pe, qe, Kp, Kq, Kdp, Kdq = sp.symbols("m wp2 wq2 pe qe Kp Kq Kdp Kdq")
+    s = sp.Function("s")(t)
+    p = sp.Function("p")(t)
+    q = sp.Function("q")(t)
+    a = [sp.Function(f"a{i}")(t) for i in range(n)]
+    x = sp.symbols("x")
+    ks = [sp.Float(k, 30) for k in cantilever(n).k]
+    F = []
+    for k in ks:
+        sig = (sp.cos(k) + sp.cosh(k)) / (sp.sin(k) + sp.sinh(k))
+        F.append(sp.cosh(k * x) - sp.cos(k * x) - sig * (sp.sinh(k * x) - sp.sin(k * x)))
+    phi = [Fi.subs(x, s) for Fi in F]
+    dphi = [sp.diff(Fi, x).subs(x, s) for Fi in F]
+    vt = sum(a[i].diff(t) * phi[i] for i in range(n))  # dv/dt at fixed x, at x = s
+    th = sum(a[i] * dphi[i] for i in range(n))  # v' at x = s
+    sd, pd, qd = s.diff(t), p.diff(t), q.diff(t)
+    # eq. (2.11): kinetic energy of the mass; (2.8), (2.6): beam (M = I, K = diag k^4)
+    Tm = m * ((pd + vt * th) * sd + vt * th * pd + vt * qd + vt**2 / 2) + m * (
+        sd**2 + pd**2 + qd**2
+    ) / 2
+    Tb = sum(ai.diff(t) ** 2 for ai in a) / 2
+    U = sum(ks[i] ** 4 * a[i] ** 2 for i in range(n)) / 2
+    Vm = m * wp2 * (p - pe) ** 2 / 2 + m * wq2 * (q - qe) ** 2 / 2  # (2.12)
+    L = Tb + Tm - U - Vm
+    coords = [p, q, *a]
+    # generalised forces of the feedback (sec. 3.3): K_p(p - p_e) - K_dp p' (mass-weighted)
+    Q = [m * (Kp * (p - pe) - Kdp * pd), m * (Kq * (q - qe) - Kdq * qd)] + [0] * n
+    eqs = [sp.diff(sp.diff(L, c.diff(t)), t) - sp.diff(L, c) - Q[j] for j, c in enumerate(coords)]
+
+    X = sp.symbols(f"X0:{n + 2}")
+    V = sp.symbols(f"V0:{n + 2}")
+    Acc = sp.symbols(f"A0:{n + 2}")
+    S, Sd, Sdd = sp.symbols("S Sd Sdd")
+    subs = [(c.diff(t, 2), Acc[j]) for j, c in enumerate(coords)]
+    subs += [(s.diff(t, 2), Sdd)]
+    subs += [(c.diff(t), V[j]) for j, c in enumerate(coords)]
+    subs += [(s.diff(t), Sd)]
+    subs += [(c, X[j]) for j, c in enumerate(coords)]
+    subs += [(s, S)]
+    out = [e.doit().subs(subs) for e in eqs]
+    args = [m, wp2, wq2, pe, qe, Kp, Kq, Kdp, Kdq, S, Sd, Sdd, *X, *V]
+    leftover = set().union(*(e.free_symbols for e in out)) - set(args) - set(Acc)
+    assert not leftover, leftover
+    Mmat = sp.Matrix([[sp.diff(e, A) for A in Acc] for e in out])
+    rhs = sp.Matrix([-e.subs(dict.fromkeys(Acc, 0)) for e in out])
+    return sp.lambdify(args, (Mmat, rhs), "numpy")
+
+
+def _moving_profile():
+    """A smooth, non-polynomial motion so that s, s', s'' are all nonzero and distinct."""
+    t = np.linspace(0.0, 20.0, 201)
+    return Tabulated(t=tuple(t), s=tuple(0.45 + 0.4 * np.sin(0.3 * t) * np.exp(-0.02 * t)),
+                     bc="not-a-knot")
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_lagrangian_kernel_matches_sympy_derivation(n):
+    fun = _lagrange_equations(n)
+    rng = np.random.default_rng(20261213 + n)
+    motion = _moving_profile()
+    for _ in range(6):
+        sysm = System(m=rng.uniform(0.05, 2.0), omega_p=rng.uniform(0.5, 8),
+                      omega_q=rng.uniform(0.5, 8), p_e=rng.uniform(-0.1, 0.1),
+                      q_e=rng.uniform(-0.1, 0.1), n_modes=n)
+        gains = ConstantGains(kp=rng.uniform(-0.2, 0.2), kq=rng.uniform(-0.2, 0.2),
+                              kdp=rng.uniform(0, 1), kdq=rng.uniform(0, 1))
+        kern = make_kernel(sysm, motion, gains.schedule(sysm, motion, 20.0), gains.kdp, gains.kdq)
+        t = rng.uniform(1.0, 19.0)
+        # states well inside the region where M is positive definite (m th^2 |phi|^2 < 1)
+        y = rng.normal(scale=0.02, size=2 * (n + 2))
+        s, sd, sdd = motion(t)
+        assert abs(sd) > 1e-3 and abs(sdd) > 1e-4
+        Msym, fsym = fun(sysm.m, sysm.omega_p**2, sysm.omega_q**2, sysm.p_e, sysm.q_e,
+                         gains.kp, gains.kq, gains.kdp, gains.kdq, s, sd, sdd, *y)
+        Msym = np.array(Msym, dtype=float)
+        acc_sym = np.linalg.solve(Msym, np.array(fsym, dtype=float).ravel())
+        assert_allclose(kern.mass_matrix(t, y), Msym, rtol=1e-12, atol=1e-12)
+        acc = kern.accelerations(t, y)
+        assert_allclose(acc, acc_sym, rtol=1e-10, atol=1e-10 * np.max(np.abs(acc_sym)))
+
+
+def _printed_thesis_accelerations(sysm, gains, motion, t, y):
+    """Eqs. (3.7)-(3.9) transcribed term by term in index notation, numerically.
+
+    With the typo fixed that SYSTEM.md sec. 9 lists: (3.7)/(3.8) act on (p - p_e), (q - q_e).
+    """
+    n = sysm.n_modes
+    b = cantilever(n)
+    s, sd, sdd = motion(t)
+    f, f1, f2 = b.eval(s, 0), b.eval(s, 1), b.eval(s, 2)
+    al, ald = y[2 : n + 2], y[n + 4 :]
+    p, q, pd, qd = y[0], y[1], y[n + 2], y[n + 3]
+    m = sysm.m
+    # unknowns X = (pdd, qdd, add): linear system A X = r, row by row as printed
+    A = np.zeros((n + 2, n + 2))
+    r = np.zeros(n + 2)
+    # (3.7): pdd + Kdp pd + sdd + (wp^2 - Kp)(p - pe)
+    #        + sd [phi_i phi_j'' + phi_i' phi_j'] ad_i a_j + [phi_i phi_j'] (ad_i ad_j + add_i a_j)
+    A[0, 0] = 1.0
+    A[0, 2:] = np.outer(f, f1) @ al  # coefficient of add_i: sum_j phi_i phi_j' a_j
+    r[0] = -(gains.kdp * pd + sdd + (sysm.omega_p**2 - gains.kp) * (p - sysm.p_e)
+             + sd * ald @ (np.outer(f, f2) + np.outer(f1, f1)) @ al + ald @ np.outer(f, f1) @ ald)
+    # (3.8): qdd + Kdq qd + (wq^2 - Kq)(q - qe) + sd phi_i' ad_i + phi_i add_i
+    A[1, 1] = 1.0
+    A[1, 2:] = f
+    r[1] = -(gains.kdq * qd + (sysm.omega_q**2 - gains.kq) * (q - sysm.q_e) + sd * f1 @ ald)
+    # (3.9): m{[phi_i phi_j] add_j + qdd phi_i + [phi_i phi_j'] ((pdd + sdd) a_j + (2 sd + pd) ad_j)
+    #         + (sd pd + sd^2) [phi_i phi_j''] a_j} + [M] add + [K] a = 0
+    PP = np.outer(f, f)
+    P1 = np.outer(f, f1)
+    P2 = np.outer(f, f2)
+    A[2:, 2:] = m * PP + b.mass_matrix()
+    A[2:, 1] = m * f
+    A[2:, 0] = m * P1 @ al
+    r[2:] = -(m * (sdd * P1 @ al + (2 * sd + pd) * P1 @ ald + (sd * pd + sd**2) * P2 @ al)
+              + b.stiffness_matrix() @ al)
+    return np.linalg.solve(A, r)
+
+
+def test_thesis_kernel_matches_printed_equations():
+    rng = np.random.default_rng(7)
+    motion = _moving_profile()
+    for n in (1, 2, 4):
+        for _ in range(5):
+            sysm = System(m=rng.uniform(0.05, 2.0), omega_p=rng.uniform(0.5, 8),
+                          omega_q=rng.uniform(0.5, 8), p_e=0.03, q_e=-0.02, n_modes=n,
+                          formulation="thesis")
+            gains = ConstantGains(kp=0.1, kq=-0.1, kdp=0.3, kdq=0.9)
+            kern = make_kernel(sysm, motion, gains.schedule(sysm, motion, 20), gains.kdp,
+                               gains.kdq)
+            t = rng.uniform(1, 19)
+            y = rng.normal(scale=0.02, size=2 * (n + 2))  # inside the well-posed region
+            ref = _printed_thesis_accelerations(sysm, gains, motion, t, y)
+            assert_allclose(kern.accelerations(t, y), ref, rtol=1e-11,
+                            atol=1e-11 * np.max(np.abs(ref)))
+
+
+def test_formulations_differ_only_by_slope_variation_terms():
+    # SYSTEM.md sec. 4: beam row i gains m phi_i'(s) [s'(s' + p') th - p' vt + s' q']
+    motion = _moving_profile()
+    sysl = System(m=0.7, n_modes=3)
+    syst = System(m=0.7, n_modes=3, formulation="thesis")
+    kl, kt = make_kernel(sysl, motion), make_kernel(syst, motion)
+    rng = np.random.default_rng(3)
+    y = rng.normal(scale=0.1, size=10)
+    t = 7.3
+    s, sd, _ = motion(t)
+    b = cantilever(3)
+    f, f1 = b.eval(s, 0), b.eval(s, 1)
+    th, vt = f1 @ y[2:5], f @ y[7:10]
+    extra = np.zeros(5)
+    extra[2:] = -0.7 * f1 * (sd * (sd + y[5]) * th - y[5] * vt + sd * y[6])
+    M = kl.mass_matrix(t, y)
+    assert_allclose(M @ (kl.accelerations(t, y) - kt.accelerations(t, y)), extra, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- energy
+
+
+def _integrate_with_work(kern, y0, t_end, rtol=1e-12, atol=1e-14):
+    """Integrate the model and the work of drive and control, W' = P (augmented state)."""
+    n = y0.size
+    ph, ev, gv, out = np.empty((3, kern.n_modes)), np.empty((3, 1)), np.empty((3, 2)), np.empty(2)
+
+    def rhs(t, z):
+        dz = np.empty(n + 1)
+        dz[:n] = kern.rhs(t, z[:n])
+        _power(t, z[:n], *kern.args(), ph, ev, gv, out)
+        dz[n] = out[0] + out[1]
+        return dz
+
+    t_eval = np.linspace(0, t_end, 401)
+    sol = solve_ivp(rhs, (0, t_end), np.append(y0, 0.0), method="DOP853", rtol=rtol,
+                    atol=atol, t_eval=t_eval)
+    assert sol.success
+    E = kern.diagnostics(sol.t, sol.y[:n].T)[:, :4].sum(axis=1)
+    return E, sol.y[n]
+
+
+@pytest.mark.parametrize("n", [1, 4, 8])
+@pytest.mark.parametrize("tip", [1e-3, 0.1, 0.25])
+def test_lagrangian_conserves_energy_with_cart_at_rest(n, tip):
+    from beamcart import Initial, simulate
+
+    sysm = System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=n)
+    r = simulate(sysm, Stationary(0.8), Initial(tip=tip, p=0.02, q=0.05), t_end=100,
+                 rtol=1e-12, atol=1e-15, sample_dt=0.05)
+    E = r.energy
+    drift = np.max(np.abs(E - E[0])) / E[0]
+    assert r.complete
+    assert drift < 1e-8, drift
+
+
+def test_thesis_formulation_does_not_conserve_energy():
+    """Documents the finding of docs/model.md: the printed (2.32) leaks energy at rest.
+
+    With the cart at rest at s = 0.8, m = 1, tip 0.1, p0 = 0.02, q0 = 0.05, 4 modes, the printed
+    equations change E by tens of percent within 100 time units (measured 0.1-0.4), while the
+    Lagrangian formulation holds it to 1e-13 (test above).
+    """
+    from beamcart import Initial, simulate
+
+    sysm = System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=4, formulation="thesis")
+    r = simulate(sysm, Stationary(0.8), Initial(tip=0.1, p=0.02, q=0.05), t_end=100,
+                 rtol=1e-12, atol=1e-15, sample_dt=0.05)
+    drift = np.max(np.abs(r.energy - r.energy[0])) / r.energy[0]
+    assert drift > 1e-2, drift
+
+
+@pytest.mark.parametrize("formulation_gains", [(None, 0.0), ((0.5, 0.4), 0.3)])
+def test_energy_change_equals_work_of_drive_and_control(formulation_gains):
+    gains_kp_kq, kd = formulation_gains
+    sysm = System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=4)
+    # fast traverse so the drive does visible work
+    motion = Trapezoid(t1=5, t2=10, t3=20)
+    g = ConstantGains(*(gains_kp_kq or (0.0, 0.0)), kdp=kd, kdq=kd)
+    kern = make_kernel(sysm, motion, g.schedule(sysm, motion, 25), g.kdp, g.kdq)
+    from beamcart import Initial
+
+    y0 = Initial(tip=0.1, p=0.02, q=0.05).state(sysm)
+    E, W = _integrate_with_work(kern, y0, 25.0)
+    assert np.max(np.abs(E - E[0])) > 1e-4  # the energy really changes
+    assert_allclose(E - E[0], W, atol=1e-9 * E[0])
