@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/beamcart reproduce --quick --out out/demo --force
+	$(VENV)/bin/beamcart run examples/set2.toml --out out/demo --force
 
 test: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks

@@ -1,6 +1,6 @@
 """Equations of motion: SymPy derivation, printed equations, energy balance (thesis ch. 2-3)."""
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -14,7 +14,7 @@ from beamcart.model import _power, make_kernel
 from beamcart.motion import Tabulated
 
 
-@lru_cache(maxsize=None)
+@cache
 def _lagrange_equations(n: int):
     """Lagrange equations of the discretised Lagrangian (2.11)-(2.13), with feedback forces.
 
@@ -40,9 +40,10 @@ def _lagrange_equations(n: int):
     th = sum(a[i] * dphi[i] for i in range(n))  # v' at x = s
     sd, pd, qd = s.diff(t), p.diff(t), q.diff(t)
     # eq. (2.11): kinetic energy of the mass; (2.8), (2.6): beam (M = I, K = diag k^4)
-    Tm = m * ((pd + vt * th) * sd + vt * th * pd + vt * qd + vt**2 / 2) + m * (
-        sd**2 + pd**2 + qd**2
-    ) / 2
+    Tm = (
+        m * ((pd + vt * th) * sd + vt * th * pd + vt * qd + vt**2 / 2)
+        + m * (sd**2 + pd**2 + qd**2) / 2
+    )
     Tb = sum(ai.diff(t) ** 2 for ai in a) / 2
     U = sum(ks[i] ** 4 * a[i] ** 2 for i in range(n)) / 2
     Vm = m * wp2 * (p - pe) ** 2 / 2 + m * wq2 * (q - qe) ** 2 / 2  # (2.12)
@@ -74,8 +75,9 @@ def _lagrange_equations(n: int):
 def _moving_profile():
     """A smooth, non-polynomial motion so that s, s', s'' are all nonzero and distinct."""
     t = np.linspace(0.0, 20.0, 201)
-    return Tabulated(t=tuple(t), s=tuple(0.45 + 0.4 * np.sin(0.3 * t) * np.exp(-0.02 * t)),
-                     bc="not-a-knot")
+    return Tabulated(
+        t=tuple(t), s=tuple(0.45 + 0.4 * np.sin(0.3 * t) * np.exp(-0.02 * t)), bc="not-a-knot"
+    )
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])
@@ -84,19 +86,41 @@ def test_lagrangian_kernel_matches_sympy_derivation(n):
     rng = np.random.default_rng(20261213 + n)
     motion = _moving_profile()
     for _ in range(6):
-        sysm = System(m=rng.uniform(0.05, 2.0), omega_p=rng.uniform(0.5, 8),
-                      omega_q=rng.uniform(0.5, 8), p_e=rng.uniform(-0.1, 0.1),
-                      q_e=rng.uniform(-0.1, 0.1), n_modes=n)
-        gains = ConstantGains(kp=rng.uniform(-0.2, 0.2), kq=rng.uniform(-0.2, 0.2),
-                              kdp=rng.uniform(0, 1), kdq=rng.uniform(0, 1))
+        sysm = System(
+            m=rng.uniform(0.05, 2.0),
+            omega_p=rng.uniform(0.5, 8),
+            omega_q=rng.uniform(0.5, 8),
+            p_e=rng.uniform(-0.1, 0.1),
+            q_e=rng.uniform(-0.1, 0.1),
+            n_modes=n,
+        )
+        gains = ConstantGains(
+            kp=rng.uniform(-0.2, 0.2),
+            kq=rng.uniform(-0.2, 0.2),
+            kdp=rng.uniform(0, 1),
+            kdq=rng.uniform(0, 1),
+        )
         kern = make_kernel(sysm, motion, gains.schedule(sysm, motion, 20.0), gains.kdp, gains.kdq)
         t = rng.uniform(1.0, 19.0)
         # states well inside the region where M is positive definite (m th^2 |phi|^2 < 1)
         y = rng.normal(scale=0.02, size=2 * (n + 2))
         s, sd, sdd = motion(t)
         assert abs(sd) > 1e-3 and abs(sdd) > 1e-4
-        Msym, fsym = fun(sysm.m, sysm.omega_p**2, sysm.omega_q**2, sysm.p_e, sysm.q_e,
-                         gains.kp, gains.kq, gains.kdp, gains.kdq, s, sd, sdd, *y)
+        Msym, fsym = fun(
+            sysm.m,
+            sysm.omega_p**2,
+            sysm.omega_q**2,
+            sysm.p_e,
+            sysm.q_e,
+            gains.kp,
+            gains.kq,
+            gains.kdp,
+            gains.kdq,
+            s,
+            sd,
+            sdd,
+            *y,
+        )
         Msym = np.array(Msym, dtype=float)
         acc_sym = np.linalg.solve(Msym, np.array(fsym, dtype=float).ravel())
         assert_allclose(kern.mass_matrix(t, y), Msym, rtol=1e-12, atol=1e-12)
@@ -123,8 +147,13 @@ def _printed_thesis_accelerations(sysm, gains, motion, t, y):
     #        + sd [phi_i phi_j'' + phi_i' phi_j'] ad_i a_j + [phi_i phi_j'] (ad_i ad_j + add_i a_j)
     A[0, 0] = 1.0
     A[0, 2:] = np.outer(f, f1) @ al  # coefficient of add_i: sum_j phi_i phi_j' a_j
-    r[0] = -(gains.kdp * pd + sdd + (sysm.omega_p**2 - gains.kp) * (p - sysm.p_e)
-             + sd * ald @ (np.outer(f, f2) + np.outer(f1, f1)) @ al + ald @ np.outer(f, f1) @ ald)
+    r[0] = -(
+        gains.kdp * pd
+        + sdd
+        + (sysm.omega_p**2 - gains.kp) * (p - sysm.p_e)
+        + sd * ald @ (np.outer(f, f2) + np.outer(f1, f1)) @ al
+        + ald @ np.outer(f, f1) @ ald
+    )
     # (3.8): qdd + Kdq qd + (wq^2 - Kq)(q - qe) + sd phi_i' ad_i + phi_i add_i
     A[1, 1] = 1.0
     A[1, 2:] = f
@@ -137,8 +166,10 @@ def _printed_thesis_accelerations(sysm, gains, motion, t, y):
     A[2:, 2:] = m * PP + b.mass_matrix()
     A[2:, 1] = m * f
     A[2:, 0] = m * P1 @ al
-    r[2:] = -(m * (sdd * P1 @ al + (2 * sd + pd) * P1 @ ald + (sd * pd + sd**2) * P2 @ al)
-              + b.stiffness_matrix() @ al)
+    r[2:] = -(
+        m * (sdd * P1 @ al + (2 * sd + pd) * P1 @ ald + (sd * pd + sd**2) * P2 @ al)
+        + b.stiffness_matrix() @ al
+    )
     return np.linalg.solve(A, r)
 
 
@@ -147,17 +178,23 @@ def test_thesis_kernel_matches_printed_equations():
     motion = _moving_profile()
     for n in (1, 2, 4):
         for _ in range(5):
-            sysm = System(m=rng.uniform(0.05, 2.0), omega_p=rng.uniform(0.5, 8),
-                          omega_q=rng.uniform(0.5, 8), p_e=0.03, q_e=-0.02, n_modes=n,
-                          formulation="thesis")
+            sysm = System(
+                m=rng.uniform(0.05, 2.0),
+                omega_p=rng.uniform(0.5, 8),
+                omega_q=rng.uniform(0.5, 8),
+                p_e=0.03,
+                q_e=-0.02,
+                n_modes=n,
+                formulation="thesis",
+            )
             gains = ConstantGains(kp=0.1, kq=-0.1, kdp=0.3, kdq=0.9)
-            kern = make_kernel(sysm, motion, gains.schedule(sysm, motion, 20), gains.kdp,
-                               gains.kdq)
+            kern = make_kernel(sysm, motion, gains.schedule(sysm, motion, 20), gains.kdp, gains.kdq)
             t = rng.uniform(1, 19)
             y = rng.normal(scale=0.02, size=2 * (n + 2))  # inside the well-posed region
             ref = _printed_thesis_accelerations(sysm, gains, motion, t, y)
-            assert_allclose(kern.accelerations(t, y), ref, rtol=1e-11,
-                            atol=1e-11 * np.max(np.abs(ref)))
+            assert_allclose(
+                kern.accelerations(t, y), ref, rtol=1e-11, atol=1e-11 * np.max(np.abs(ref))
+            )
 
 
 def test_formulations_differ_only_by_slope_variation_terms():
@@ -195,8 +232,9 @@ def _integrate_with_work(kern, y0, t_end, rtol=1e-12, atol=1e-14):
         return dz
 
     t_eval = np.linspace(0, t_end, 401)
-    sol = solve_ivp(rhs, (0, t_end), np.append(y0, 0.0), method="DOP853", rtol=rtol,
-                    atol=atol, t_eval=t_eval)
+    sol = solve_ivp(
+        rhs, (0, t_end), np.append(y0, 0.0), method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval
+    )
     assert sol.success
     E = kern.diagnostics(sol.t, sol.y[:n].T)[:, :4].sum(axis=1)
     return E, sol.y[n]
@@ -208,8 +246,15 @@ def test_lagrangian_conserves_energy_with_cart_at_rest(n, tip):
     from beamcart import Initial, simulate
 
     sysm = System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=n)
-    r = simulate(sysm, Stationary(0.8), Initial(tip=tip, p=0.02, q=0.05), t_end=100,
-                 rtol=1e-12, atol=1e-15, sample_dt=0.05)
+    r = simulate(
+        sysm,
+        Stationary(0.8),
+        Initial(tip=tip, p=0.02, q=0.05),
+        t_end=100,
+        rtol=1e-12,
+        atol=1e-15,
+        sample_dt=0.05,
+    )
     E = r.energy
     drift = np.max(np.abs(E - E[0])) / E[0]
     assert r.complete
@@ -226,8 +271,15 @@ def test_thesis_formulation_does_not_conserve_energy():
     from beamcart import Initial, simulate
 
     sysm = System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=4, formulation="thesis")
-    r = simulate(sysm, Stationary(0.8), Initial(tip=0.1, p=0.02, q=0.05), t_end=100,
-                 rtol=1e-12, atol=1e-15, sample_dt=0.05)
+    r = simulate(
+        sysm,
+        Stationary(0.8),
+        Initial(tip=0.1, p=0.02, q=0.05),
+        t_end=100,
+        rtol=1e-12,
+        atol=1e-15,
+        sample_dt=0.05,
+    )
     drift = np.max(np.abs(r.energy - r.energy[0])) / r.energy[0]
     assert drift > 1e-2, drift
 

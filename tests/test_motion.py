@@ -21,7 +21,7 @@ def test_trapezoid_defaults():
 def test_trapezoid_derivatives_are_consistent():
     m = Trapezoid(s0=0.2, s1=0.9, t1=30, t2=60, t3=150)
     t = np.linspace(0.5, 149.5, 3000)
-    s, v, a = m(t)
+    _s, v, a = m(t)
     dt = 1e-4
     assert_allclose((m.position(t + dt) - m.position(t - dt)) / (2 * dt), v, atol=1e-8)
     inner = (np.abs(t - 30) > 1e-2) & (np.abs(t - 60) > 1e-2)

@@ -23,10 +23,19 @@ __all__ = ["ConstantGains", "Controller"]
 class Controller(Protocol):
     """What :func:`beamcart.simulate` needs from a controller."""
 
-    kdp: float
-    kdq: float
+    @property
+    def kdp(self) -> float:
+        """Velocity gain on p (K_dp)."""
+        ...
 
-    def schedule(self, system: System, motion: Motion, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def kdq(self) -> float:
+        """Velocity gain on q (K_dq)."""
+        ...
+
+    def schedule(
+        self, system: System, motion: Motion, t_end: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """``(breaks, coeffs)`` of ``(K_p, K_q)(t)`` on ``[0, t_end]``."""
         ...
 
@@ -50,11 +59,17 @@ class ConstantGains:
 
     def __post_init__(self) -> None:
         for name in ("kp", "kq", "kdp", "kdq"):
-            object.__setattr__(self, name, _check_real(f"controller.{name}", getattr(self, name),
-                                                       lo=-1e8, hi=1e8))
+            object.__setattr__(
+                self, name, _check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
+            )
 
-    def schedule(self, system: System, motion: Motion, t_end: float) -> tuple[np.ndarray, np.ndarray]:
-        for name, w2, kk in (("kp", system.omega_p**2, self.kp), ("kq", system.omega_q**2, self.kq)):
+    def schedule(
+        self, system: System, motion: Motion, t_end: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        for name, w2, kk in (
+            ("kp", system.omega_p**2, self.kp),
+            ("kq", system.omega_q**2, self.kq),
+        ):
             if w2 - kk <= 0.0:
                 raise ValueError(
                     f"controller.{name} = {kk:g} makes the effective stiffness "

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from fractions import Fraction as Fr
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from numba import njit
@@ -72,12 +72,16 @@ class Tableau:
 
     def order_residuals(self, weights: np.ndarray, max_order: int) -> dict[int, float]:
         """Largest ``|b . Phi(t) - 1/gamma(t)|`` over rooted trees ``t`` of each order."""
-        return {p: max(abs(float(weights @ phi) - 1.0 / gam) for phi, gam in
-                       (_elementary(tree, self.A) for tree in _trees(p)))
-                for p in range(1, max_order + 1)}
+        return {
+            p: max(
+                abs(float(weights @ phi) - 1.0 / gam)
+                for phi, gam in (_elementary(tree, self.A) for tree in _trees(p))
+            )
+            for p in range(1, max_order + 1)
+        }
 
 
-@lru_cache(maxsize=None)
+@cache
 def _trees(order: int) -> tuple[tuple, ...]:
     """All rooted trees with ``order`` nodes, as sorted tuples of child subtrees."""
     if order == 1:
@@ -122,8 +126,8 @@ def _size(tree: tuple) -> int:
 
 
 def _fehlberg() -> Tableau:
-    c = [0, Fr(1, 4), Fr(3, 8), Fr(12, 13), 1, Fr(1, 2)]
-    A = [
+    c: list[Fr | int] = [0, Fr(1, 4), Fr(3, 8), Fr(12, 13), 1, Fr(1, 2)]
+    A: list[list[Fr | int]] = [
         [],
         [Fr(1, 4)],
         [Fr(3, 32), Fr(9, 32)],
@@ -136,16 +140,29 @@ def _fehlberg() -> Tableau:
     Am = np.zeros((6, 6))
     for i, row in enumerate(A):
         Am[i, : len(row)] = [float(x) for x in row]
-    return Tableau("RKF45", np.array([float(x) for x in c]), Am,
-                   np.array([float(x) for x in b4]), np.array([float(x) for x in b5]),
-                   order=4, error_order=4)
+    return Tableau(
+        "RKF45",
+        np.array([float(x) for x in c]),
+        Am,
+        np.array([float(x) for x in b4]),
+        np.array([float(x) for x in b5]),
+        order=4,
+        error_order=4,
+    )
 
 
 def _dormand_prince_853() -> Tableau:
     s = _dop.N_STAGES
     # the 5th-order embedded weights: b - E5 (SciPy stores the difference)
-    return Tableau("DOP853", _dop.C[:s].copy(), _dop.A[:s, :s].copy(), _dop.B.copy(),
-                   _dop.B - _dop.E5[:s], order=8, error_order=7)
+    return Tableau(
+        "DOP853",
+        _dop.C[:s].copy(),
+        _dop.A[:s, :s].copy(),
+        _dop.B.copy(),
+        _dop.B - _dop.E5[:s],
+        order=8,
+        error_order=7,
+    )
 
 
 RKF45 = _fehlberg()
@@ -201,7 +218,7 @@ _E_RKF = np.ascontiguousarray(np.append(RKF45.b - RKF45.b_err, 0.0))
 
 
 def tableau_arrays(method: str) -> tuple[np.ndarray, ...]:
-    """Arrays the compiled loop takes for ``method``: A (extended), B, C (extended), E, E3, E5, D."""
+    """Arrays the compiled loop takes for ``method``: A, B, C (extended), E, E3, E5, D."""
     if method == "DOP853":
         return (_A_EXT, DOP853.b, _C_EXT, _E5, _E3, _E5, _D853)
     if method == "RKF45":
@@ -255,8 +272,35 @@ def _initial_step(t0, y0, f0, t_bound, max_step, q, rtol, atol, y1, f1, args, wo
 
 
 @njit(cache=True)
-def _rk_run(method_id, A, B, C, E, E3, E5, D, state, y, f, t_bound, t_pause, rtol, atol,
-            max_step, t_out, y_out, counters, args, work, K, ytmp, ynew, fnew, scale, Fw):
+def _rk_run(
+    method_id,
+    A,
+    B,
+    C,
+    E,
+    E3,
+    E5,
+    D,
+    state,
+    y,
+    f,
+    t_bound,
+    t_pause,
+    rtol,
+    atol,
+    max_step,
+    t_out,
+    y_out,
+    counters,
+    args,
+    work,
+    K,
+    ytmp,
+    ynew,
+    fnew,
+    scale,
+    Fw,
+):
     """Advance the solution from ``state[0]`` with step ``state[1]`` (0 = choose one).
 
     Stops after the first accepted step that passes ``t_pause`` (returns ``RUN_PAUSED``), at
@@ -306,8 +350,9 @@ def _rk_run(method_id, A, B, C, E, E3, E5, D, state, y, f, t_bound, t_pause, rto
                     for j in range(s):
                         acc += A[s, j] * K[j, i]
                     ytmp[i] = y[i] + h * acc
-                st = _rhs_into(t + C[s] * h, ytmp, K[s], par, k, mb, mc, gb, gc,
-                               wM, wf, wph, wev, wgv)
+                st = _rhs_into(
+                    t + C[s] * h, ytmp, K[s], par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv
+                )
                 if st != STATUS_OK:
                     state[0] = t
                     state[1] = h_abs
@@ -382,8 +427,9 @@ def _rk_run(method_id, A, B, C, E, E3, E5, D, state, y, f, t_bound, t_pause, rto
                         for j in range(s):
                             acc += A[s, j] * K[j, i]
                         ytmp[i] = y[i] + h * acc
-                    _rhs_into(t + C[s] * h, ytmp, K[s], par, k, mb, mc, gb, gc,
-                              wM, wf, wph, wev, wgv)
+                    _rhs_into(
+                        t + C[s] * h, ytmp, K[s], par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv
+                    )
                 counters[2] += 3
                 for i in range(n):  # interpolant coefficients, once per step
                     dy = ynew[i] - y[i]
@@ -413,8 +459,9 @@ def _rk_run(method_id, A, B, C, E, E3, E5, D, state, y, f, t_bound, t_pause, rto
                         h10 = x * (1.0 - x) ** 2
                         h01 = x * x * (3.0 - 2.0 * x)
                         h11 = x * x * (x - 1.0)
-                        y_out[i_out, i] = (h00 * y[i] + h10 * h * K[0, i] + h01 * ynew[i]
-                                           + h11 * h * fnew[i])
+                        y_out[i_out, i] = (
+                            h00 * y[i] + h10 * h * K[0, i] + h01 * ynew[i] + h11 * h * fnew[i]
+                        )
                 i_out += 1
             counters[0] = i_out
         t = t_new

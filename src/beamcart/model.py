@@ -196,9 +196,10 @@ def _power(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
     qd = y[n + 3]
     dtm_ds = m * ((sd + pd) * (a1 * th + vt * c2) + a1 * qd + vt * a1)
     out[0] = -sd * dtm_ds - m * sdd * (pd + vt * th)
-    out[1] = m * (kp * (y[0] - par[P_PE]) - par[P_KDP] * pd) * pd + m * (
-        kq * (y[1] - par[P_QE]) - par[P_KDQ] * qd
-    ) * qd
+    out[1] = (
+        m * (kp * (y[0] - par[P_PE]) - par[P_KDP] * pd) * pd
+        + m * (kq * (y[1] - par[P_QE]) - par[P_KDQ] * qd) * qd
+    )
 
 
 @njit(cache=True)
@@ -277,8 +278,17 @@ class Kernel:
             If the mass matrix is not positive definite at this state.
         """
         dy = np.empty_like(y)
-        st = _rhs_into(float(t), y, dy, *self.args(), self.work_M, self.work_f, self.work_ph,
-                       self.work_ev, self.work_gv)
+        st = _rhs_into(  # type: ignore[call-arg]
+            float(t),
+            y,
+            dy,
+            *self.args(),
+            self.work_M,
+            self.work_f,
+            self.work_ph,
+            self.work_ev,
+            self.work_gv,
+        )
         if st != STATUS_OK:
             raise FloatingPointError(
                 f"mass matrix not positive definite at t = {t:.6g} (slope under the cart too "
@@ -293,8 +303,18 @@ class Kernel:
     def mass_matrix(self, t: float, y: np.ndarray) -> np.ndarray:
         """The full symmetric ``M(x, t)`` (for checks and the linear analysis)."""
         n = self.k.size
-        _, _, _, _, th, _, _, _ = _frame(float(t), y, self.k, self.mb, self.mc, self.gb, self.gc,
-                                         self.work_ph, self.work_ev, self.work_gv)
+        _, _, _, _, th, _, _, _ = _frame(
+            float(t),
+            y,
+            self.k,
+            self.mb,
+            self.mc,
+            self.gb,
+            self.gc,
+            self.work_ph,
+            self.work_ev,
+            self.work_gv,
+        )
         phi = self.work_ph[0].copy()
         m = self.par[P_M]
         M = np.zeros((n + 2, n + 2))
@@ -306,12 +326,18 @@ class Kernel:
 
     def diagnostics(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Columns: E_beam, E_p, E_q, E_coupling, P_drive, P_control, s, s', v(1), v(s)."""
-        return _diagnostics(np.ascontiguousarray(t, dtype=float),
-                            np.ascontiguousarray(y, dtype=float), *self.args())
+        return _diagnostics(
+            np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(y, dtype=float), *self.args()
+        )
 
 
-def make_kernel(system: System, motion: Motion, gains: tuple[np.ndarray, np.ndarray] | None = None,
-                kdp: float = 0.0, kdq: float = 0.0) -> Kernel:
+def make_kernel(
+    system: System,
+    motion: Motion,
+    gains: tuple[np.ndarray, np.ndarray] | None = None,
+    kdp: float = 0.0,
+    kdq: float = 0.0,
+) -> Kernel:
     """Pack ``system``, ``motion`` and an optional gain schedule into a :class:`Kernel`.
 
     ``gains`` is ``(breaks, coeffs)`` of a two-channel piecewise polynomial ``(K_p, K_q)(t)``

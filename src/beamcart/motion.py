@@ -43,13 +43,13 @@ def _pp_eval(breaks: np.ndarray, coeffs: np.ndarray, t: float, out: np.ndarray) 
     if t <= breaks[0]:
         k = 0
         tau = 0.0
-        hold = t < breaks[0]
+        hold = bool(t < breaks[0])
     elif t >= breaks[npieces]:
         k = npieces - 1
         tau = breaks[npieces] - breaks[k]
-        hold = t > breaks[npieces]
+        hold = bool(t > breaks[npieces])
     else:
-        k = np.searchsorted(breaks, t, side="right") - 1
+        k = int(np.searchsorted(breaks, t, side="right")) - 1
         tau = t - breaks[k]
     for c in range(nch):
         v = 0.0
@@ -88,17 +88,19 @@ def _check_piecewise(breaks: np.ndarray, coeffs: np.ndarray, what: str) -> None:
     # continuity at interior breakpoints: left piece evaluated at its right end
     for k in range(1, breaks.size - 1):
         h = breaks[k] - breaks[k - 1]
-        left = np.array([sum(coeffs[k - 1, j, 0] * h**j for j in range(coeffs.shape[1])),
-                         sum(j * coeffs[k - 1, j, 0] * h ** (j - 1)
-                             for j in range(1, coeffs.shape[1]))])
+        left = np.array(
+            [
+                sum(coeffs[k - 1, j, 0] * h**j for j in range(coeffs.shape[1])),
+                sum(j * coeffs[k - 1, j, 0] * h ** (j - 1) for j in range(1, coeffs.shape[1])),
+            ]
+        )
         right = np.array([coeffs[k, 0, 0], coeffs[k, 1, 0] if coeffs.shape[1] > 1 else 0.0])
         if np.any(np.abs(left - right) > _CONT_TOL):
             raise ValueError(
                 f"{what}: position or speed jumps at t = {breaks[k]:g} (the cart cannot teleport)"
             )
     # s in [0, 1] everywhere: dense sampling of every piece plus the breakpoints
-    tt = np.concatenate([np.linspace(breaks[k], breaks[k + 1], 65)
-                         for k in range(breaks.size - 1)])
+    tt = np.concatenate([np.linspace(breaks[k], breaks[k + 1], 65) for k in range(breaks.size - 1)])
     s = _pp_table(breaks, coeffs, tt)[0, :, 0]
     bad = np.flatnonzero((s < -1e-12) | (s > 1.0 + 1e-12))
     if bad.size:
@@ -201,8 +203,14 @@ class Trapezoid(Motion):
         self._set_piecewise(breaks, coeffs)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": "trapezoid", "s0": self.s0, "s1": self.s1,
-                "t1": self.t1, "t2": self.t2, "t3": self.t3}
+        return {
+            "kind": "trapezoid",
+            "s0": self.s0,
+            "s1": self.s1,
+            "t1": self.t1,
+            "t2": self.t2,
+            "t3": self.t3,
+        }
 
 
 @dataclass(frozen=True)
@@ -300,8 +308,9 @@ class Tabulated(Motion):
         return {"kind": "table", "t": list(self.t), "s": list(self.s), "bc": self.bc}
 
 
-def from_callable(fun: Callable[[np.ndarray], Any], t_end: float, num: int = 2001,
-                  bc: str = "clamped") -> Tabulated:
+def from_callable(
+    fun: Callable[..., Any], t_end: float, num: int = 2001, bc: str = "clamped"
+) -> Tabulated:
     """Sample a user function ``s = fun(t)`` on ``[0, t_end]`` and spline it (:class:`Tabulated`).
 
     ``num`` samples are taken; the spline's derivatives supply s' and s''.
@@ -330,6 +339,4 @@ def _motion_from_dict(d: dict[str, Any]) -> Motion:
     kind = d.pop("kind", "trapezoid")
     if kind not in kinds:
         raise ValueError(f"motion.kind = {kind!r} is not one of {', '.join(kinds)}")
-    return kinds[kind](**d)  # type: ignore[no-any-return]
-
-
+    return kinds[kind](**d)

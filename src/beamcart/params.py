@@ -19,8 +19,15 @@ FORMULATIONS = ("lagrangian", "thesis")
 MAX_MODES = 16
 
 
-def _check_real(name: str, value: Any, *, lo: float | None = None, hi: float | None = None,
-                lo_open: bool = False, hi_open: bool = False) -> float:
+def _check_real(
+    name: str,
+    value: Any,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
     """Return ``value`` as a float after checking it is a finite real in the given range.
 
     The error message names the parameter, its value and the allowed range.

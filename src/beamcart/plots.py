@@ -27,8 +27,11 @@ def _figure(axes: Any, nrows: int, figsize: tuple[float, float]) -> tuple[Figure
 def response_plot(result: Result, axes: Any = None, title: str | None = None) -> Figure:
     """Time response, thesis Fig. 4.2 layout: (a) p, (b) q, (c) beam tip deflection."""
     fig, ax = _figure(axes, 3, (7.0, 6.5))
-    for a, (sig, label) in zip(ax, ((result.p, "(a) p(t)"), (result.q, "(b) q(t)"),
-                                    (result.tip, "(c) tip deflection v(1,t)")), strict=True):
+    for a, (sig, label) in zip(
+        ax,
+        ((result.p, "(a) p(t)"), (result.q, "(b) q(t)"), (result.tip, "(c) tip deflection v(1,t)")),
+        strict=True,
+    ):
         a.plot(result.t, sig, lw=0.6, color="k")
         a.set_ylabel(label)
         a.grid(alpha=0.3)

@@ -42,8 +42,9 @@ class Initial:
         from .params import _check_real
 
         for name in ("tip", "p", "q"):
-            object.__setattr__(self, name, _check_real(f"initial.{name}", getattr(self, name),
-                                                       lo=-1.0, hi=1.0))
+            object.__setattr__(
+                self, name, _check_real(f"initial.{name}", getattr(self, name), lo=-1.0, hi=1.0)
+            )
 
     def state(self, system: System) -> np.ndarray:
         """The first-order initial state ``(p, q, alpha, p', q', alpha')``."""
@@ -169,8 +170,10 @@ class Result:
     @property
     def energy_parts(self) -> dict[str, np.ndarray]:
         """``beam``, ``p``, ``q`` and ``coupling`` parts of :attr:`energy`."""
-        return {name: self.diag[:, c] for name, c in
-                (("beam", _D_EB), ("p", _D_EP), ("q", _D_EQ), ("coupling", _D_EC))}
+        return {
+            name: self.diag[:, c]
+            for name, c in (("beam", _D_EB), ("p", _D_EP), ("q", _D_EQ), ("coupling", _D_EC))
+        }
 
     @property
     def power_drive(self) -> np.ndarray:

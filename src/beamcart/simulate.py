@@ -26,9 +26,9 @@ from .integrate import (
     RUN_PAUSED,
     RUN_SINGULAR,
     RUN_STEP_TOO_SMALL,
+    _rk_run,
     scipy_method,
     tableau_arrays,
-    _rk_run,
 )
 from .model import Kernel, make_kernel
 from .motion import Motion
@@ -42,15 +42,25 @@ MAX_SAMPLES = 20_000_000
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
-    n = int(math.floor(t_end / sample_dt + 1e-9))
+    n = math.floor(t_end / sample_dt + 1e-9)
     t = np.arange(n + 1) * sample_dt
     if t_end - t[-1] > 1e-9 * sample_dt:
         t = np.append(t, t_end)
     return t
 
 
-def _validate(system: Any, motion: Any, initial: Any, t_end: Any, method: Any, rtol: Any,
-              atol: Any, sample_dt: Any, backend: Any, max_step: Any) -> tuple[float, ...]:
+def _validate(
+    system: Any,
+    motion: Any,
+    initial: Any,
+    t_end: Any,
+    method: Any,
+    rtol: Any,
+    atol: Any,
+    sample_dt: Any,
+    backend: Any,
+    max_step: Any,
+) -> tuple[float, ...]:
     if not isinstance(system, System):
         raise ValueError(f"system must be a beamcart.System, got {type(system).__name__}")
     if not isinstance(motion, Motion):
@@ -61,8 +71,11 @@ def _validate(system: Any, motion: Any, initial: Any, t_end: Any, method: Any, r
     rtol = _check_real("rtol", rtol, lo=1e-14, hi=0.1)
     atol = _check_real("atol", atol, lo=1e-300, hi=1.0)
     sample_dt = _check_real("sample_dt", sample_dt, lo=0.0, lo_open=True, hi=t_end)
-    max_step = _check_real("max_step", max_step, lo=0.0, lo_open=True) if math.isfinite(
-        float(max_step)) else math.inf
+    max_step = (
+        _check_real("max_step", max_step, lo=0.0, lo_open=True)
+        if math.isfinite(float(max_step))
+        else math.inf
+    )
     if t_end / sample_dt > MAX_SAMPLES:
         raise ValueError(
             f"sample_dt = {sample_dt:g} gives {t_end / sample_dt:.3g} samples over t_end = "
@@ -91,8 +104,13 @@ class _Progress:
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=t_end, unit="t", desc="simulating", leave=False,
-                            bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} [{elapsed}<{remaining}]")
+            self.bar = tqdm(
+                total=t_end,
+                unit="t",
+                desc="simulating",
+                leave=False,
+                bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} [{elapsed}<{remaining}]",
+            )
 
     def update(self, t: float) -> None:
         if self.bar is not None and t > self.last:
@@ -104,13 +122,21 @@ class _Progress:
             self.bar.close()
 
 
-def _run_scipy(kernel: Kernel, y0: np.ndarray, t_out: np.ndarray, method: str, rtol: float,
-               atol: float, max_step: float, progress: _Progress) -> tuple[int, dict[str, Any],
-                                                                          str]:
+def _run_scipy(
+    kernel: Kernel,
+    y0: np.ndarray,
+    t_out: np.ndarray,
+    method: str,
+    rtol: float,
+    atol: float,
+    max_step: float,
+    progress: _Progress,
+) -> tuple[int, dict[str, Any], str]:
     """Step SciPy's solver; returns (samples filled, counters, failure message or '')."""
     cls = scipy_method(method)
     if isinstance(cls, str):
-        from scipy.integrate import DOP853 as _D, RK45 as _R  # noqa: N811
+        from scipy.integrate import DOP853 as _D
+        from scipy.integrate import RK45 as _R
 
         cls = {"DOP853": _D, "RK45": _R}[cls]
     y_out = np.empty((t_out.size, y0.size))
@@ -130,8 +156,11 @@ def _run_scipy(kernel: Kernel, y0: np.ndarray, t_out: np.ndarray, method: str, r
             message = f"interrupted by the user at t = {solver.t:.6g}"
             break
         if solver.status == "failed":
-            message = f"step size collapsed at t = {solver.t:.6g} ({solver._messages})" \
-                if hasattr(solver, "_messages") else f"step size collapsed at t = {solver.t:.6g}"
+            message = (
+                f"step size collapsed at t = {solver.t:.6g} ({solver._messages})"
+                if hasattr(solver, "_messages")
+                else f"step size collapsed at t = {solver.t:.6g}"
+            )
             break
         steps += 1
         if not np.all(np.isfinite(solver.y)):
@@ -149,9 +178,16 @@ def _run_scipy(kernel: Kernel, y0: np.ndarray, t_out: np.ndarray, method: str, r
     return filled, {"y": y_out, **counters}, message
 
 
-def _run_fast(kernel: Kernel, y0: np.ndarray, t_out: np.ndarray, method: str, rtol: float,
-              atol: float, max_step: float, progress: _Progress) -> tuple[int, dict[str, Any],
-                                                                         str]:
+def _run_fast(
+    kernel: Kernel,
+    y0: np.ndarray,
+    t_out: np.ndarray,
+    method: str,
+    rtol: float,
+    atol: float,
+    max_step: float,
+    progress: _Progress,
+) -> tuple[int, dict[str, Any], str]:
     A, B, C, E, E3, E5, D = tableau_arrays(method)
     n = y0.size
     y = y0.copy()
@@ -172,9 +208,35 @@ def _run_fast(kernel: Kernel, y0: np.ndarray, t_out: np.ndarray, method: str, rt
     try:
         while code == RUN_PAUSED:
             t_pause = min(state[0] + chunk, t_end)
-            code = _rk_run(METHOD_IDS[method], A, B, C, E, E3, E5, D, state, y, f, t_end,
-                           t_pause, rtol, atol, max_step, t_out, y_out, counters, kernel.args(),
-                           work, K, ytmp, ynew, fnew, scale, Fw)
+            code = _rk_run(
+                METHOD_IDS[method],
+                A,
+                B,
+                C,
+                E,
+                E3,
+                E5,
+                D,
+                state,
+                y,
+                f,
+                t_end,
+                t_pause,
+                rtol,
+                atol,
+                max_step,
+                t_out,
+                y_out,
+                counters,
+                kernel.args(),
+                work,
+                K,
+                ytmp,
+                ynew,
+                fnew,
+                scale,
+                Fw,
+            )
             progress.update(state[0])
     except KeyboardInterrupt:
         message = f"interrupted by the user at t = {state[0]:.6g}"
@@ -185,12 +247,22 @@ def _run_fast(kernel: Kernel, y0: np.ndarray, t_out: np.ndarray, method: str, rt
     elif code == RUN_NONFINITE:
         message = f"non-finite state (NaN/Inf) at t = {state[0]:.6g}"
     elif code == RUN_SINGULAR:
-        message = (f"mass matrix not positive definite at t = {state[0]:.6g} (slope under the "
-                   "cart too large for the small-slope model)")
+        message = (
+            f"mass matrix not positive definite at t = {state[0]:.6g} (slope under the "
+            "cart too large for the small-slope model)"
+        )
     elif code != RUN_DONE:  # pragma: no cover
         message = f"integrator returned code {code}"
-    return int(counters[0]), {"y": y_out, "steps": int(counters[1]),
-                              "rhs_evals": int(counters[2]), "rejected": int(counters[3])}, message
+    return (
+        int(counters[0]),
+        {
+            "y": y_out,
+            "steps": int(counters[1]),
+            "rhs_evals": int(counters[2]),
+            "rejected": int(counters[3]),
+        },
+        message,
+    )
 
 
 def simulate(
@@ -242,13 +314,14 @@ def simulate(
         up to that time are kept. Ctrl-C stops the run the same way.
     """
     initial = Initial() if initial is None else initial
-    controller = ConstantGains() if controller is None else controller
+    ctl: Controller = ConstantGains() if controller is None else controller
     if t_end is None:
         t_end = motion.t_end if isinstance(motion, Motion) and motion.t_end > 0 else 100.0
-    t_end, rtol, atol, sample_dt, max_step = _validate(system, motion, initial, t_end, method,
-                                                       rtol, atol, sample_dt, backend, max_step)
-    gains = controller.schedule(system, motion, t_end)
-    kernel = make_kernel(system, motion, gains, kdp=controller.kdp, kdq=controller.kdq)
+    t_end, rtol, atol, sample_dt, max_step = _validate(
+        system, motion, initial, t_end, method, rtol, atol, sample_dt, backend, max_step
+    )
+    gains = ctl.schedule(system, motion, t_end)
+    kernel = make_kernel(system, motion, gains, kdp=ctl.kdp, kdq=ctl.kdq)
     y0 = initial.state(system)
     t_out = _sample_times(t_end, sample_dt)
     bar = _Progress(progress, t_end)
@@ -274,5 +347,13 @@ def simulate(
         "message": message or "ok",
     }
     diag = kernel.diagnostics(t, y) if t.size else np.zeros((0, 10))
-    return Result(t=t, y=y, system=system, motion=motion, initial=initial,
-                  controller=controller.to_dict(), stats=stats, diag=diag)
+    return Result(
+        t=t,
+        y=y,
+        system=system,
+        motion=motion,
+        initial=initial,
+        controller=ctl.to_dict(),
+        stats=stats,
+        diag=diag,
+    )

@@ -1,0 +1,238 @@
+"""Command-line interface: ``beamcart <command> ...`` (``beamcart --help``).
+
+Each subcommand has an ``_add_<name>`` (arguments) and a ``_cmd_<name>`` (handler). Errors in
+the input (a bad config, a bad value) print one line ``beamcart: error: ...`` and exit with
+status 2, without a traceback and without writing anything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_RUN_FAILED = 1  # the integration stopped early (partial output written, marked)
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported as one line, exit status 2."""
+
+
+def _log(args: argparse.Namespace, msg: str, level: int = 1) -> None:
+    """Print to stderr unless --quiet (level 1) / only with --verbose (level 2)."""
+    verbosity = 0 if args.quiet else (2 if args.verbose else 1)
+    if level <= verbosity:
+        print(msg, file=sys.stderr)
+
+
+def _json_default(o: Any) -> Any:
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write JSON atomically (temporary file + rename)."""
+    from .result import atomic_write
+
+    text = json.dumps(data, indent=2, default=_json_default, allow_nan=True)
+    atomic_write(path, lambda tmp: tmp.write_text(text + "\n"))
+
+
+class OutputDir:
+    """Build an output directory in a temporary sibling and move it into place at the end.
+
+    The destination is either absent (until :meth:`commit`) or complete; an existing destination
+    is refused unless ``force`` (it is then replaced only once the new one is complete).
+    """
+
+    def __init__(self, dest: str | Path, force: bool) -> None:
+        self.dest = Path(dest)
+        if self.dest.exists() and not self.dest.is_dir():
+            raise UsageError(f"--out {self.dest} exists and is not a directory")
+        if self.dest.is_dir() and any(self.dest.iterdir()) and not force:
+            raise UsageError(
+                f"--out {self.dest} already exists and is not empty (use --force to replace it)"
+            )
+        self.dest.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.", dir=self.dest.parent))
+
+    def path(self, name: str) -> Path:
+        return self.tmp / name
+
+    def commit(self) -> Path:
+        if self.dest.exists():
+            old = self.dest.with_name(f".{self.dest.name}.old-{os.getpid()}")
+            os.replace(self.dest, old)
+            os.replace(self.tmp, self.dest)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(self.tmp, self.dest)
+        return self.dest
+
+    def discard(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------------- run
+def _add_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="TOML run config (see examples/)")
+    p.add_argument("--out", required=True, help="output directory (created)")
+    p.add_argument("--force", action="store_true", help="replace an existing output directory")
+    p.add_argument("--no-plot", action="store_true", help="skip the figure")
+
+
+def _load(path: str) -> Any:
+    from .config import ConfigError, load_config
+
+    try:
+        return load_config(path)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import __version__
+
+    cfg = _load(args.config)
+    out = OutputDir(args.out, args.force)
+    try:
+        _log(
+            args,
+            f"running {args.config} (t_end = {cfg.t_end:g}, {cfg.solver.method}, "
+            f"{cfg.solver.backend} backend)",
+        )
+        t0 = time.perf_counter()
+        result = cfg.simulate(progress=not args.quiet and sys.stderr.isatty())
+        wall = time.perf_counter() - t0
+        result.to_netcdf(out.path("response.nc"))
+        summary = {
+            "beamcart_version": __version__,
+            "config_file": str(args.config),
+            "config_sha256": cfg.digest(),
+            "config": cfg.to_dict(),
+            "complete": result.complete,
+            "wall_time_s": wall,
+            **result.summary(),
+        }
+        write_json(out.path("summary.json"), summary)
+        if not args.no_plot:
+            fig = result.plot(title=Path(args.config).stem)
+            fig.savefig(out.path("response.png"), dpi=110)
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        dest = out.commit()
+    except BaseException:
+        out.discard()
+        raise
+    files = ", ".join(sorted(p.name for p in dest.iterdir()))
+    _log(
+        args,
+        f"wrote {dest}/ ({files}) in {wall:.2f} s: {result.stats['steps']} steps, "
+        f"{result.stats['rhs_evals']} RHS evaluations",
+    )
+    if not result.complete:
+        print(
+            f"beamcart: run stopped early: {result.stats['message']} "
+            f"(partial result written, marked incomplete)",
+            file=sys.stderr,
+        )
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+# ------------------------------------------------------------------------------ validate
+def _add_validate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="TOML run config to check")
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    cfg = _load(args.config)
+    _log(args, f"{args.config}: ok (t_end = {cfg.t_end:g}, sha256 {cfg.digest()[:12]})")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------- main
+_EXAMPLES = {
+    "run": "beamcart run examples/set1_detuned.toml --out out/set1",
+    "validate": "beamcart validate examples/set2_tuned_damped.toml",
+}
+
+COMMANDS: dict[
+    str, tuple[str, Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
+] = {
+    "run": (
+        "simulate one config; write response.nc, summary.json, response.png",
+        _add_run,
+        _cmd_run,
+    ),
+    "validate": ("check a config without running it", _add_validate, _cmd_validate),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="beamcart",
+        description="Cantilever beam with a traversing spring-mass cart: simulation, tuning "
+        "for internal resonance, spectral analysis.",
+        epilog="examples:\n  " + "\n  ".join(_EXAMPLES.values()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"beamcart {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (help_, add, handler) in COMMANDS.items():
+        p = sub.add_parser(
+            name,
+            help=help_,
+            description=help_,
+            epilog=f"example:\n  {_EXAMPLES.get(name, '')}",
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        g = p.add_mutually_exclusive_group()
+        g.add_argument("-q", "--quiet", action="store_true", help="print only errors")
+        g.add_argument("-v", "--verbose", action="store_true", help="print more detail")
+        add(p)
+        p.set_defaults(handler=handler)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status (0 ok, 1 run stopped early, 2 bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_USAGE
+    try:
+        return int(args.handler(args))
+    except UsageError as exc:
+        print(f"beamcart: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as exc:  # validation inside the library: the message names the field
+        print(f"beamcart: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("beamcart: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

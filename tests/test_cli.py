@@ -1,0 +1,97 @@
+"""Command line: beamcart run / validate (issue: core CLI)."""
+
+import json
+
+import pytest
+
+from beamcart.cli import main
+
+EXAMPLE = """
+[system]
+m = 1.0
+omega_p = 12.0
+omega_q = 8.0
+[motion]
+kind = "trapezoid"
+t1 = 5.0
+t2 = 10.0
+t3 = 15.0
+[initial]
+tip = 0.1
+[controller]
+kind = "constant"
+kdp = 0.3
+kdq = 0.3
+[solver]
+t_end = 20.0
+sample_dt = 0.05
+"""
+
+
+def _write(tmp_path, text, name="c.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_run_end_to_end(tmp_path, capsys):
+    cfg = _write(tmp_path, EXAMPLE)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["response.nc", "response.png", "summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is True
+    assert summary["config"]["controller"]["kdp"] == 0.3
+    assert summary["solver"]["steps"] > 0 and len(summary["config_sha256"]) == 64
+    assert summary["tip"]["max_abs"] == pytest.approx(0.1, rel=1e-6)
+    assert "wrote" in capsys.readouterr().err
+    # refuses to overwrite, then replaces with --force
+    assert main(["run", str(cfg), "--out", str(out)]) == 2
+    assert main(["run", str(cfg), "--out", str(out), "--force", "-q"]) == 0
+
+
+def test_shipped_examples_validate():
+    from pathlib import Path
+
+    for p in sorted(Path(__file__).resolve().parents[1].glob("examples/*.toml")):
+        assert main(["validate", "-q", str(p)]) == 0, p
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (EXAMPLE.replace("m = 1.0", "mass = 1.0"), "unknown key 'mass'"),
+        (EXAMPLE.replace("m = 1.0", "m = -1.0"), "m = -1.0 is outside the allowed range"),
+        (
+            EXAMPLE.replace('kind = "trapezoid"', 'kind = "stationary"\ns = 1.5').replace(
+                "t1 = 5.0\nt2 = 10.0\nt3 = 15.0\n", ""
+            ),
+            "s = 1.5 is outside the allowed range",
+        ),
+        (EXAMPLE.replace("[system]", "[system"), "malformed TOML"),
+        (EXAMPLE + "\n[extra]\nx = 1\n", "unknown section [extra]"),
+        (EXAMPLE.replace("t_end = 20.0", "t_end = -20.0"), "t_end"),
+        (EXAMPLE.replace("kdp = 0.3", 'kdp = "high"'), "controller.kdp must be a real number"),
+    ],
+)
+def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, text, match):
+    cfg = _write(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("beamcart: error:")
+    assert match in err
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]  # no temp dirs left
+
+
+def test_missing_config_file(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "nope.toml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_help_has_examples(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--help"])
+    assert exc.value.code == 0
+    assert "example:" in capsys.readouterr().out

@@ -1,0 +1,106 @@
+"""Runge-Kutta pairs (thesis sec. 1.4.2) and the compiled adaptive loop."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+import beamcart as bc
+from beamcart.integrate import DOP853, RKF45, Tableau, _trees
+
+
+def test_tree_counts():
+    # number of rooted trees with n nodes: OEIS A000081 = 1, 1, 2, 4, 9, 20, 48, 115
+    assert [len(_trees(n)) for n in range(1, 9)] == [1, 1, 2, 4, 9, 20, 48, 115]
+
+
+def test_rkf45_is_the_textbook_fehlberg_pair():
+    # Fehlberg (1969): the propagated weights satisfy every order condition up to 4 (and not 5);
+    # the embedded weights satisfy them up to 5.
+    # (coefficients are rounded to float64, so "satisfied" means residuals of a few ulps)
+    eps = np.finfo(float).eps
+    res4 = RKF45.order_residuals(RKF45.b, 5)
+    assert max(res4[p] for p in range(1, 5)) < 10 * eps
+    assert res4[5] > 1e-4
+    res5 = RKF45.order_residuals(RKF45.b_err, 5)
+    assert max(res5.values()) < 10 * eps
+    assert_allclose(RKF45.b[[0, 2, 3, 4]], [25 / 216, 1408 / 2565, 2197 / 4104, -1 / 5])
+
+
+def test_dop853_order_conditions():
+    # Hairer-Norsett-Wanner II.10: order 8 (all 200 trees up to 8 nodes)
+    res = DOP853.order_residuals(DOP853.b, 8)
+    assert max(res.values()) < 1e-13
+
+
+def _one_step(tab, h, weights):
+    # y' = y, y(0) = 1, exact e^h
+    K = np.zeros(tab.stages)
+    for i in range(tab.stages):
+        K[i] = 1.0 + h * (tab.A[i, :i] @ K[:i])
+    return 1.0 + h * (weights @ K) - np.exp(h)
+
+
+@pytest.mark.parametrize(
+    ("tab", "order", "h", "tol"), [(RKF45, 4, 0.05, 0.1), (DOP853, 8, 0.4, 0.25)]
+)
+def test_local_error_order(tab, order, h, tol):
+    # local error ~ h^(p+1): halving h divides it by 2^(p+1). Measured slopes: RKF45 4.96
+    # (h = 0.05 -> 0.025), DOP853 9.18 (h = 0.4 -> 0.2; below that it reaches roundoff), both
+    # still approaching p + 1 from the pre-asymptotic side.
+    ratio = _one_step(tab, h, tab.b) / _one_step(tab, h / 2, tab.b)
+    assert_allclose(np.log2(abs(ratio)), order + 1, atol=tol)
+
+
+def test_tableau_validation():
+    with pytest.raises(ValueError, match="row sums"):
+        Tableau(
+            "bad",
+            np.array([0.0, 0.3]),
+            np.array([[0, 0], [0.5, 0]]),
+            np.array([0.5, 0.5]),
+            np.array([1.0, 0.0]),
+            order=1,
+            error_order=1,
+        )
+
+
+@pytest.fixture(scope="module")
+def moving_case():
+    sysm = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
+    motion = bc.Trapezoid(t1=20, t2=40, t3=60)
+    ref = bc.simulate(sysm, motion, bc.Initial(), t_end=60, rtol=1e-13, atol=1e-16)
+    return sysm, motion, ref
+
+
+@pytest.mark.parametrize("method", ["DOP853", "RKF45"])
+def test_methods_converge_to_tight_reference(moving_case, method):
+    # global error on the tip deflection over a full (fast) traverse, at rtol = 1e-9:
+    # measured 0.8 rtol A (DOP853), 52 rtol A (RKF45: 4th order propagated, error grows with steps)
+    sysm, motion, ref = moving_case
+    r = bc.simulate(sysm, motion, bc.Initial(), t_end=60, method=method, rtol=1e-9, atol=1e-12)
+    A = np.max(np.abs(ref.tip))
+    assert np.max(np.abs(r.tip - ref.tip)) < 100 * 1e-9 * A
+
+
+def test_rkf45_and_dop853_agree(moving_case):
+    sysm, motion, _ = moving_case
+    kw = dict(t_end=60, rtol=1e-8, atol=1e-12)
+    a = bc.simulate(sysm, motion, bc.Initial(), method="RKF45", **kw)
+    b = bc.simulate(sysm, motion, bc.Initial(), method="DOP853", **kw)
+    assert np.max(np.abs(a.tip - b.tip)) < 100 * 1e-8 * np.max(np.abs(b.tip))
+
+
+@pytest.mark.parametrize("method", ["DOP853", "RKF45"])
+@pytest.mark.parametrize(
+    ("motion", "kd"), [(bc.Trapezoid(t1=20, t2=40, t3=60), 0.3), (bc.Stationary(0.7), 0.0)]
+)
+def test_fast_and_scipy_backends_agree(method, motion, kd):
+    # same model, same controller; SciPy's solver is the reference (goal: within 10x rtol)
+    sysm = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
+    ctl = bc.ConstantGains(kdp=kd, kdq=kd)
+    kw = dict(t_end=60, rtol=1e-8, atol=1e-12, controller=ctl, method=method)
+    fast = bc.simulate(sysm, motion, bc.Initial(), backend="fast", **kw)
+    ref = bc.simulate(sysm, motion, bc.Initial(), backend="scipy", **kw)
+    assert np.max(np.abs(fast.tip - ref.tip)) < 10 * 1e-8 * np.max(np.abs(ref.tip))
+    # accepted steps: same controller, so equal up to rounding-driven drift (few percent)
+    assert abs(fast.stats["steps"] - ref.stats["steps"]) <= 0.03 * ref.stats["steps"]

@@ -1,0 +1,75 @@
+"""System parameters and the SI converter (thesis eq. 2.1)."""
+
+import dataclasses
+import math
+
+import pytest
+from numpy.testing import assert_allclose
+
+from beamcart import Physical, System
+
+
+def test_defaults_and_replace():
+    s = System()
+    assert (s.m, s.n_modes, s.formulation) == (1.0, 4, "lagrangian")
+    s2 = dataclasses.replace(s, m=0.1)
+    assert s2.m == 0.1 and s.m == 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.m = 2.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"m": 0.0}, r"m = 0.0 is outside the allowed range \(0"),
+        ({"m": float("nan")}, "m must be finite"),
+        ({"omega_p": -1.0}, "omega_p"),
+        ({"omega_q": "3"}, "omega_q must be a real number"),
+        ({"n_modes": 0}, r"n_modes = 0 must be an integer in \[1, 16\]"),
+        ({"n_modes": 4.0}, "n_modes"),
+        ({"formulation": "newton"}, "formulation = 'newton' is not one of"),
+        ({"p_e": 2.0}, "p_e"),
+    ],
+)
+def test_validation_names_field_and_range(kw, match):
+    with pytest.raises(ValueError, match=match):
+        System(**kw)
+
+
+def test_si_conversion():
+    # steel strip: l = 2 m, 50 x 5 mm, rho = 7850, E = 210 GPa; a 3.925 kg mass (= beam mass)
+    l, b, h = 2.0, 0.05, 0.005
+    A, I = b * h, b * h**3 / 12
+    phys = Physical(
+        length=l,
+        area=A,
+        density=7850.0,
+        inertia=I,
+        modulus=210e9,
+        mass=3.925,
+        k_p=1000.0,
+        k_q=500.0,
+        p_e=0.01,
+    )
+    sc = phys.scales()
+    tau = math.sqrt(7850 * A * l**4 / (210e9 * I))  # eq. (2.1)
+    assert_allclose(sc.time, tau, rtol=1e-14)
+    s = phys.to_system()
+    assert_allclose(s.m, 3.925 / (7850 * A * l), rtol=1e-14)
+    # omega_p^2 = k_p rho A l^4 / (m E I)
+    assert_allclose(s.omega_p**2, 1000.0 * 7850 * A * l**4 / (3.925 * 210e9 * I), rtol=1e-13)
+    assert_allclose(s.p_e, 0.005)
+    # frequencies back to SI: the nondimensional omega_p is sqrt(k/m) in rad/s
+    assert_allclose(sc.frequency_to_si(s.omega_p), math.sqrt(1000 / 3.925), rtol=1e-13)
+    assert_allclose(sc.time_from_si(sc.time_to_si(123.0)), 123.0)
+    # first bare-beam frequency k_1^2 = 3.516 -> 3.516 / tau rad/s (Euler-Bernoulli)
+    assert_allclose(
+        sc.frequency_to_si(1.875104068711961**2),
+        1.875104068711961**2 * math.sqrt(210e9 * I / (7850 * A)) / l**2,
+        rtol=1e-13,
+    )
+
+
+def test_physical_validation():
+    with pytest.raises(ValueError, match="modulus"):
+        Physical(length=1, area=1, density=1, inertia=1, modulus=-1, mass=1, k_p=1, k_q=1)

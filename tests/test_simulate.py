@@ -1,0 +1,104 @@
+"""simulate() and its Result (SYSTEM.md sec. 4, 6)."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+from numpy.testing import assert_allclose
+
+import beamcart as bc
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    sysm = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
+    return bc.simulate(sysm, bc.Trapezoid(), bc.Initial(tip=0.1), t_end=20.0, sample_dt=0.05)
+
+
+def test_result_signals(short_run):
+    r = short_run
+    assert r.complete and r.stats["message"] == "ok"
+    assert r.t[0] == 0 and r.t[-1] == 20.0 and r.t.size == 401
+    assert r.alpha.shape == (401, 4) and r.y.shape == (401, 12)
+    # eq. (2.25): initial beam in mode 1 with tip deflection v_t0
+    assert_allclose(r.tip[0], 0.1, rtol=1e-14)
+    assert_allclose(r.alpha[0], [0.05, 0, 0, 0])
+    assert (r.p[0], r.q[0]) == (1e-5, 1e-5)
+    # tip = sum alpha_i phi_i(1) and under_cart = sum alpha_i phi_i(s)
+    b = bc.cantilever(4)
+    assert_allclose(r.tip, r.alpha @ b.values(1.0), atol=1e-14)
+    assert_allclose(r.under_cart[::40], np.einsum("ti,ti->t", r.alpha[::40], b.values(r.s[::40])))
+    assert_allclose(r.s, bc.Trapezoid().position(r.t))
+    assert r.stats["steps"] > 0 and r.stats["rhs_evals"] > r.stats["steps"]
+
+
+def test_xarray_and_netcdf_roundtrip(short_run, tmp_path):
+    ds = short_run.to_xarray()
+    assert set(["p", "q", "tip", "alpha", "energy", "s"]) <= set(ds.data_vars)
+    assert json.loads(ds.attrs["system"])["m"] == 1.0
+    path = short_run.to_netcdf(tmp_path / "r.nc")
+    back = xr.open_dataset(path, engine="h5netcdf")
+    assert_allclose(back["tip"].values, short_run.tip)
+    assert back.attrs["beamcart_version"] == bc.__version__
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+    back.close()
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"t_end": -1.0}, "t_end"),
+        ({"rtol": 0.5}, "rtol"),
+        ({"sample_dt": 0.0}, "sample_dt"),
+        ({"sample_dt": 1e-9, "t_end": 100.0}, "at most"),
+        ({"backend": "gpu"}, "backend"),
+        ({"method": "Euler"}, "method"),
+        ({"method": "RK45", "backend": "fast"}, "needs backend='scipy'"),
+    ],
+)
+def test_bad_arguments(kw, match):
+    with pytest.raises(ValueError, match=match):
+        bc.simulate(bc.System(), bc.Trapezoid(), bc.Initial(), **{"t_end": 10.0, **kw})
+
+
+def test_profile_must_cover_run():
+    t = np.linspace(0, 10, 11)
+    moving = bc.Tabulated(t=tuple(t), s=tuple(0.05 * t), bc="not-a-knot")
+    with pytest.raises(ValueError, match="runs past the end of the motion profile"):
+        bc.simulate(bc.System(), moving, bc.Initial(), t_end=20.0)
+
+
+def test_negative_effective_stiffness_rejected():
+    with pytest.raises(ValueError, match=r"controller.kq = 100 makes the effective stiffness"):
+        bc.simulate(
+            bc.System(omega_q=8.0),
+            bc.Stationary(0.5),
+            controller=bc.ConstantGains(kq=100),
+            t_end=1.0,
+        )
+
+
+@pytest.mark.parametrize("backend", ["fast", "scipy"])
+def test_unstable_gain_stops_with_message_and_keeps_samples(backend):
+    # strongly negative damping: the amplitude explodes; the run must stop, say when, keep data
+    sysm = bc.System(m=1.0, omega_p=3.0, omega_q=2.0)
+    r = bc.simulate(
+        sysm,
+        bc.Stationary(1.0),
+        bc.Initial(tip=0.1, q=0.01),
+        t_end=200.0,
+        controller=bc.ConstantGains(kdq=-5.0),
+        backend=backend,
+    )
+    assert not r.complete
+    assert "t = " in r.stats["message"]
+    assert 0 < r.t[-1] < 200.0
+    assert np.all(np.isfinite(r.y))
+
+
+def test_rk45_on_scipy_backend():
+    r = bc.simulate(
+        bc.System(), bc.Stationary(0.5), bc.Initial(), t_end=5.0, method="RK45", backend="scipy"
+    )
+    assert r.complete
