@@ -21,6 +21,8 @@ from .params import System as System
 from .result import Initial as Initial
 from .result import Result as Result
 from .simulate import simulate as simulate
+from .tuning import InternalResonanceController as InternalResonanceController
+from .tuning import tune as tune
 
 __version__ = "0.1.0"
 
@@ -29,6 +31,7 @@ __all__ = [
     "ConstantDeceleration",
     "ConstantGains",
     "Initial",
+    "InternalResonanceController",
     "Physical",
     "Result",
     "Scales",
@@ -40,4 +43,5 @@ __all__ = [
     "cantilever",
     "from_callable",
     "simulate",
+    "tune",
 ]

@@ -18,6 +18,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = ["main"]
 
 EXIT_OK = 0
@@ -168,10 +170,132 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------------------- tune
+def _add_tune(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--m", type=float, required=True, help="mass ratio m")
+    p.add_argument("--s", type=float, help="cart position (single-point tuning)")
+    p.add_argument("--sdot", type=float, default=0.0, help="cart speed s' (default 0)")
+    p.add_argument("--sddot", type=float, default=0.0, help="cart acceleration s'' (default 0)")
+    p.add_argument(
+        "--model",
+        choices=("one_mode", "n_mode"),
+        default="one_mode",
+        help="tuning model (default one_mode, as the thesis)",
+    )
+    p.add_argument("--n-modes", type=int, default=4, help="modes for --model n_mode")
+    p.add_argument("--formulation", choices=("lagrangian", "thesis"), default="lagrangian")
+    p.add_argument(
+        "--profile",
+        choices=("trapezoid",),
+        help="tune along a motion profile (default trapezoid t1=100, t2=300, t3=400)",
+    )
+    p.add_argument("--dt", type=float, default=1.0, help="time step of the tuning curve")
+    p.add_argument("--out", help="with --profile: directory for CSV, NetCDF and figure")
+    p.add_argument("--force", action="store_true", help="replace an existing --out directory")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _system(args: argparse.Namespace, **kw: Any) -> Any:
+    from .params import System
+
+    return System(m=args.m, n_modes=args.n_modes, formulation=args.formulation, **kw)
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from .tuning import tune, tuning_curve
+
+    system = _system(args)
+    if args.profile is None:
+        if args.s is None:
+            raise UsageError("tune needs --s (one cart state) or --profile (a whole path)")
+        t = tune(system, args.s, args.sdot, args.sddot, args.model)
+        if args.json:
+            print(json.dumps(t.to_dict(), indent=2))
+        else:
+            print(f"s = {t.s:g}, s' = {t.sdot:g}, s'' = {t.sddot:g}, m = {t.m:g} ({t.model})")
+            print(f"  omega_q* = {t.omega_q:.10g}")
+            print(f"  omega_p  = {t.omega_p:.10g}   (= 2 Omega_3)")
+            print(f"  Omega_2  = {t.omega2:.10g}")
+            print(f"  Omega_3  = {t.omega3:.10g}")
+            print(f"  sigma    = {t.sigma:.10g}")
+        return EXIT_OK
+    from .motion import Trapezoid
+    from .result import atomic_write
+
+    if args.dt <= 0:
+        raise UsageError(f"--dt = {args.dt:g} must be > 0")
+    motion = Trapezoid()
+    tt = np.arange(0.0, motion.t_end + 1e-9, args.dt)
+    curve = tuning_curve(system, motion, tt, args.model)
+    if args.json or not args.out:
+        print(
+            json.dumps(
+                {
+                    k: getattr(curve, k).tolist()
+                    for k in ("x", "s", "omega_q", "omega_p", "omega2", "omega3", "sigma")
+                }
+            )
+        )
+    if args.out:
+        out = OutputDir(args.out, args.force)
+        try:
+            curve.to_csv(out.path("tuning.csv"))
+            ds = curve.to_xarray()
+            atomic_write(out.path("tuning.nc"), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+            fig = curve.plot(coord="s", title=f"tuning curve, m = {args.m:g} ({args.model})")
+            fig.savefig(out.path("tuning.png"), dpi=110)
+            dest = out.commit()
+        except BaseException:
+            out.discard()
+            raise
+        _log(args, f"wrote {dest}/ (tuning.csv, tuning.nc, tuning.png)")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- frequencies
+def _add_frequencies(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--m", type=float, required=True, help="mass ratio m")
+    p.add_argument("--s", type=float, required=True, help="cart position")
+    p.add_argument("--omega-q", type=float, required=True, help="q spring frequency")
+    p.add_argument(
+        "--omega-p", type=float, default=None, help="p spring frequency (default 2 x omega-q)"
+    )
+    p.add_argument("--sdot", type=float, default=0.0)
+    p.add_argument("--sddot", type=float, default=0.0)
+    p.add_argument("--n-modes", type=int, default=4)
+    p.add_argument("--formulation", choices=("lagrangian", "thesis"), default="lagrangian")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _cmd_frequencies(args: argparse.Namespace) -> int:
+    from .linear import frequencies
+
+    wp = args.omega_p if args.omega_p is not None else 2.0 * args.omega_q
+    system = _system(args, omega_p=wp, omega_q=args.omega_q)
+    f = frequencies(system, args.s, args.sdot, args.sddot, model="n_mode")
+    if args.json:
+        print(json.dumps(f.to_dict(), indent=2))
+        return EXIT_OK
+    print(
+        f"n = {system.n_modes} modes, m = {system.m:g}, s = {args.s:g}, omega_p = {wp:g}, "
+        f"omega_q = {args.omega_q:g}"
+    )
+    for i, (w, d) in enumerate(zip(f.omega, f.decay, strict=True), 1):
+        tag = {f.omega1: " Omega_1 (p)", f.omega2: " Omega_2", f.omega3: " Omega_3"}.get(w, "")
+        print(f"  {i:2d}: {w:14.10g}   decay {d:+.3e}{tag}")
+    print(f"  sigma = Omega_2 - Omega_3 = {f.sigma:.10g}")
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------------------- main
 _EXAMPLES = {
-    "run": "beamcart run examples/set1_detuned.toml --out out/set1",
-    "validate": "beamcart validate examples/set2_tuned_damped.toml",
+    "run": "beamcart run examples/set2.toml --out out/set2",
+    "validate": "beamcart validate examples/set2.toml",
+    "tune": (
+        "beamcart tune --m 0.1 --s 0.9 --sdot 0.00333\n"
+        "  beamcart tune --m 1 --profile trapezoid --out out/tuning"
+    ),
+    "frequencies": "beamcart frequencies --m 1 --s 0.5 --omega-q 2.4 --omega-p 4.2 --n-modes 8",
 }
 
 COMMANDS: dict[
@@ -183,6 +307,16 @@ COMMANDS: dict[
         _cmd_run,
     ),
     "validate": ("check a config without running it", _add_validate, _cmd_validate),
+    "tune": (
+        "tune omega_q, omega_p for internal resonance (one state or along a path)",
+        _add_tune,
+        _cmd_tune,
+    ),
+    "frequencies": (
+        "every linear frequency of the n-mode model at one cart state",
+        _add_frequencies,
+        _cmd_frequencies,
+    ),
 }
 
 

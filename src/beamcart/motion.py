@@ -139,6 +139,8 @@ class Motion:
         """``(s, s', s'')`` at time(s) ``t``."""
         ta = np.asarray(t, dtype=float)
         tab = _pp_table(self.breaks, self.coeffs, np.atleast_1d(ta).ravel())[:, :, 0]
+        # validation keeps s within 1e-12 of [0, 1]; remove the rounding overshoot
+        np.clip(tab[0], 0.0, 1.0, out=tab[0])
         if ta.ndim == 0:
             return float(tab[0, 0]), float(tab[1, 0]), float(tab[2, 0])
         return tab[0].reshape(ta.shape), tab[1].reshape(ta.shape), tab[2].reshape(ta.shape)

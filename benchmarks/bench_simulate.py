@@ -1,0 +1,162 @@
+"""Benchmark: one Table 4.1 case (Set 2, tuned + damped, full traverse) three ways.
+
+    (a) scipy solve_ivp RK45 + a plain NumPy right-hand side (benchmarks/numpy_model.py)
+    (b) scipy solve_ivp DOP853 + beamcart's compiled right-hand side
+    (c) beamcart's fast backend (compiled DOP853 loop)
+
+all at rtol = 1e-8, in one process; prints steps, RHS evaluations, CPU seconds, microseconds per
+RHS evaluation, ratios to (a), first-call compile time and the deviation of (c) from (a).
+
+    .venv/bin/python benchmarks/bench_simulate.py [--json] [--t-end 400]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from numpy_model import NumpyModel
+
+import beamcart as bc
+from beamcart.model import make_kernel
+from beamcart.motion import _pp_table
+
+
+def _cpu(fun):
+    c0, w0 = time.process_time(), time.perf_counter()
+    out = fun()
+    return out, time.process_time() - c0, time.perf_counter() - w0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--t-end", type=float, default=400.0)
+    ap.add_argument("--rtol", type=float, default=1e-8)
+    ap.add_argument("--atol", type=float, default=1e-11)
+    args = ap.parse_args(argv)
+
+    system = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
+    motion = bc.Trapezoid()
+    ctl = bc.InternalResonanceController(kdp=0.3, kdq=0.3)
+    initial = bc.Initial(tip=0.1, p=1e-5, q=1e-5)
+    t_end, rtol, atol = args.t_end, args.rtol, args.atol
+    gains = ctl.schedule(system, motion, t_end)
+    kern = make_kernel(system, motion, gains, ctl.kdp, ctl.kdq)
+    y0 = initial.state(system)
+    t_eval = np.arange(0.0, t_end + 1e-9, 0.01)
+
+    # compile time: first call of the fast path in this process (cache may make it short)
+    _, _, compile_wall = _cpu(
+        lambda: bc.simulate(system, bc.Stationary(0.5), initial, t_end=0.1, controller=ctl)
+    )
+
+    def gains_py(t):
+        g = _pp_table(gains[0], gains[1], np.array([t]))[0, 0]
+        return float(g[0]), float(g[1])
+
+    npm = NumpyModel(
+        system.m,
+        system.omega_p,
+        system.omega_q,
+        bc.cantilever(4).k,
+        lambda t: motion(float(t)),
+        gains_py,
+        ctl.kdp,
+        ctl.kdq,
+    )
+    rows = {}
+    sol_a, cpu, wall = _cpu(
+        lambda: solve_ivp(npm, (0, t_end), y0, method="RK45", rtol=rtol, atol=atol, t_eval=t_eval)
+    )
+    rows["a_scipy_rk45_numpy"] = dict(
+        steps=int(sol_a.t.size and len(sol_a.t)), nfev=sol_a.nfev, cpu=cpu, wall=wall
+    )
+    sol_b, cpu, wall = _cpu(
+        lambda: solve_ivp(
+            kern.rhs, (0, t_end), y0, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval
+        )
+    )
+    rows["b_scipy_dop853_compiled_rhs"] = dict(nfev=sol_b.nfev, cpu=cpu, wall=wall)
+    res_c, cpu, wall = _cpu(
+        lambda: bc.simulate(
+            system, motion, initial, t_end, ctl, rtol=rtol, atol=atol, sample_dt=0.01
+        )
+    )
+    rows["c_fast"] = dict(
+        steps=res_c.stats["steps"], nfev=res_c.stats["rhs_evals"], cpu=cpu, wall=wall
+    )
+    # compiled RHS alone, no integrator: cost per call in a tight compiled loop
+    from beamcart.model import _rhs_into
+
+    y = y0.copy()
+    dy = np.empty_like(y)
+    w = (kern.work_M, kern.work_f, kern.work_ph, kern.work_ev, kern.work_gv)
+    reps = 200_000
+    import numba
+
+    @numba.njit(cache=False)
+    def loop(reps, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv):
+        acc = 0.0
+        for i in range(reps):
+            _rhs_into(0.37 + 1e-6 * i, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv)
+            acc += dy[5]
+        return acc
+
+    loop(10, y, dy, *kern.args(), *w)
+    _, cpu_rhs, _ = _cpu(lambda: loop(reps, y, dy, *kern.args(), *w))
+    rhs_us = cpu_rhs / reps * 1e6
+
+    base = rows["a_scipy_rk45_numpy"]["cpu"]
+    for r in rows.values():
+        r["us_per_rhs"] = r["cpu"] / r["nfev"] * 1e6
+        r["speedup_vs_a"] = base / r["cpu"]
+    dev = float(np.max(np.abs(res_c.tip - (sol_a.y[2:6].T @ bc.cantilever(4).values(1.0)))))
+    out = {
+        "case": "Table 4.1 set 2, internal-resonance controller (one-mode), kdp = kdq = 0.3",
+        "t_end": t_end,
+        "rtol": rtol,
+        "atol": atol,
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+        },
+        "runs": rows,
+        "compiled_rhs_alone_us": rhs_us,
+        "fast_integrator_overhead": rows["c_fast"]["us_per_rhs"] / rhs_us,
+        "first_call_wall_s": compile_wall,
+        "max_tip_deviation_c_vs_a": dev,
+        "max_tip": float(np.max(np.abs(res_c.tip))),
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"{out['case']}; t_end = {t_end:g}, rtol = {rtol:g}, atol = {atol:g}")
+    print(f"{'run':32s} {'nfev':>9s} {'CPU s':>9s} {'us/RHS':>8s} {'x vs (a)':>9s}")
+    for name, r in rows.items():
+        print(
+            f"{name:32s} {r['nfev']:9d} {r['cpu']:9.3f} {r['us_per_rhs']:8.2f} "
+            f"{r['speedup_vs_a']:9.1f}"
+        )
+    print(
+        f"compiled RHS alone: {rhs_us:.3f} us/call; fast loop costs "
+        f"{out['fast_integrator_overhead']:.2f}x that per RHS evaluation"
+    )
+    print(f"first call (compile or cache load): {compile_wall:.2f} s wall")
+    print(f"max |tip(c) - tip(a)| = {dev:.3e} (max |tip| = {out['max_tip']:.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

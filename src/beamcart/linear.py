@@ -1,0 +1,405 @@
+"""Linear frequencies about equilibrium with the cart state frozen (thesis sec. 3.1-3.2).
+
+Linearising (3.7)-(3.9) about ``p = p_e``, ``q = q_e``, ``alpha = 0`` with ``s, s', s''`` frozen
+(eq. 3.1) gives ``M x'' + C x' + K x = 0`` with ``x = (p, q, alpha)`` (p and q rows scaled by m):
+
+    M = [[m, 0, 0], [0, m, m phi^T], [0, m phi, I + m phi phi^T]]
+    C : C_pp = m K_dp, C_qq = m K_dq, C_qa = m s' phi'^T, C_aa = 2 m s' phi phi'^T,
+        C_aq = L m s' phi'
+    K : K_pp = m w_p^2, K_qq = m w_q^2,
+        K_aa = diag(k^4) + m s'' phi phi'^T + m s'^2 phi phi''^T + L m s'^2 phi' phi'^T
+
+(``L = 1`` for the Lagrangian formulation, 0 for the printed one; ``w^2`` are the effective
+stiffnesses). The p row decouples: ``Omega_1 = w_p`` (undamped). The constant ``s''`` forcing of
+the p row only shifts p's equilibrium and does not enter.
+
+With ``x ~ e^{i Omega t}`` the frequencies are the real parts of the roots ``Omega`` with
+positive real part; the speed terms make them complex (gyroscopic and damping-like). The
+one-mode model (3.2)-(3.6) is the same system for ``n = 1`` with the beam row divided by
+``1 + m phi_1^2``; its quartic (3.6) is coded with the two printed typos fixed (SYSTEM.md sec. 5),
+and extended by the Lagrangian term ``c_5 = L m s' phi_1' / (1 + m phi_1^2)``:
+
+    (1 - c1 c3) W^4 + i(c1 c5 + c2 c3 - c4) W^3 + (c2 c5 - w_1^2 - w_q^2) W^2 + i c4 w_q^2 W
+        + w_1^2 w_q^2 = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import brentq
+
+from .basis import cantilever
+from .params import System, _check_real
+
+__all__ = ["MODELS", "Frequencies", "frequencies", "linear_matrices", "quartic_coefficients"]
+
+MODELS = ("one_mode", "n_mode")
+
+
+def _check_state(s: Any, sdot: Any, sddot: Any) -> tuple[float, float, float]:
+    return (
+        _check_real("s", s, lo=0.0, hi=1.0),
+        _check_real("sdot", sdot, lo=-10.0, hi=10.0),
+        _check_real("sddot", sddot, lo=-100.0, hi=100.0),
+    )
+
+
+def linear_matrices(
+    system: System,
+    s: float,
+    sdot: float = 0.0,
+    sddot: float = 0.0,
+    kdp: float = 0.0,
+    kdq: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(M, C, K)`` of the linearised n-mode system (eq. 3.1), coordinates ``(p, q, alpha)``."""
+    s, sd, sdd = _check_state(s, sdot, sddot)
+    b = cantilever(system.n_modes)
+    n = b.n
+    f0, f1, f2 = b.eval(s, 0), b.eval(s, 1), b.eval(s, 2)
+    m = system.m
+    lagr = 1.0 if system.formulation == "lagrangian" else 0.0
+    M = np.zeros((n + 2, n + 2))
+    C = np.zeros_like(M)
+    K = np.zeros_like(M)
+    M[0, 0] = M[1, 1] = m
+    M[1, 2:] = M[2:, 1] = m * f0
+    M[2:, 2:] = b.mass_matrix() + m * np.outer(f0, f0)
+    C[0, 0] = m * kdp
+    C[1, 1] = m * kdq
+    C[1, 2:] = m * sd * f1
+    C[2:, 1] = lagr * m * sd * f1
+    C[2:, 2:] = 2.0 * m * sd * np.outer(f0, f1)
+    K[0, 0] = m * system.omega_p**2
+    K[1, 1] = m * system.omega_q**2
+    K[2:, 2:] = (
+        b.stiffness_matrix()
+        + m * sdd * np.outer(f0, f1)
+        + m * sd**2 * np.outer(f0, f2)
+        + lagr * m * sd**2 * np.outer(f1, f1)
+    )
+    return M, C, K
+
+
+def quartic_coefficients(
+    system: System, s: float, sdot: float = 0.0, sddot: float = 0.0
+) -> np.ndarray:
+    """Coefficients (highest power first) of the one-mode quartic in Omega (eq. 3.6, fixed)."""
+    s, sd, sdd = _check_state(s, sdot, sddot)
+    b = cantilever(1)
+    f0, f1, f2 = (float(b.eval(s, d)[0]) for d in range(3))
+    m = system.m
+    lagr = 1.0 if system.formulation == "lagrangian" else 0.0
+    den = 1.0 + m * f0**2
+    c1 = f0
+    c2 = sd * f1
+    c3 = m * f0 / den
+    c4 = 2.0 * m * sd * f0 * f1 / den
+    c5 = lagr * m * sd * f1 / den
+    w1 = (m * sdd * f0 * f1 + m * sd**2 * f0 * f2 + lagr * m * sd**2 * f1**2 + b.k[0] ** 4) / den
+    wq = system.omega_q**2
+    return np.array(
+        [1.0 - c1 * c3, 1j * (c1 * c5 + c2 * c3 - c4), c2 * c5 - w1 - wq, 1j * c4 * wq, w1 * wq],
+        dtype=complex,
+    )
+
+
+@dataclass(frozen=True)
+class Frequencies:
+    """Linear frequencies at one frozen cart state.
+
+    Attributes
+    ----------
+    omega : numpy.ndarray
+        All frequencies (real parts of the roots with positive real part), ascending.
+    decay : numpy.ndarray
+        Matching decay rates (positive = decaying), ``-Re(lambda)`` for ``e^{lambda t}``.
+    omega1 : float
+        The p-mode frequency Omega_1.
+    omega2, omega3 : float
+        The pair continuing from the q mode and the first beam mode, ``omega2 >= omega3``
+        (identified by eigenvector content in q and alpha_1).
+    sigma : float
+        ``omega2 - omega3``.
+    model : str
+    """
+
+    omega: np.ndarray
+    decay: np.ndarray
+    omega1: float
+    omega2: float
+    omega3: float
+    model: str
+
+    @property
+    def sigma(self) -> float:
+        return self.omega2 - self.omega3
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "omega1": self.omega1,
+            "omega2": self.omega2,
+            "omega3": self.omega3,
+            "sigma": self.sigma,
+            "omega": self.omega.tolist(),
+            "decay": self.decay.tolist(),
+            "model": self.model,
+        }
+
+
+def _state_matrix(M: np.ndarray, C: np.ndarray, K: np.ndarray) -> np.ndarray:
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -Minv @ K
+    A[n:, n:] = -Minv @ C
+    return A
+
+
+def _n_mode(
+    system: System,
+    s: float,
+    sd: float,
+    sdd: float,
+    kdp: float,
+    kdq: float,
+    with_vectors: bool = False,
+) -> Any:
+    M, C, K = linear_matrices(system, s, sd, sdd, kdp, kdq)
+    A = _state_matrix(M, C, K)
+    if with_vectors:
+        lam, w, v = scipy.linalg.eig(A, left=True, right=True)
+    else:
+        lam, v = np.linalg.eig(A)
+        w = None
+    nx = M.shape[0]
+    keep = np.flatnonzero(lam.imag > 1e-12 * max(1.0, float(np.max(np.abs(lam)))))
+    lam_k = lam[keep]
+    x = v[:nx, keep]
+    dm = np.diag(M)
+    energy = (np.abs(x) ** 2) * dm[:, None]
+    share = energy / energy.sum(axis=0)
+    return lam_k, share, (w[:, keep] if w is not None else None), v[:, keep], M
+
+
+def _pick(lam: np.ndarray, share: np.ndarray) -> tuple[int, int, int]:
+    """Indices of the p mode and of the (q, beam-1) pair among the kept roots."""
+    i1 = int(np.argmax(share[0]))
+    pair_content = share[1] + share[2]
+    pair_content[i1] = -1.0
+    order = np.argsort(pair_content)[::-1]
+    a, b = int(order[0]), int(order[1])
+    if lam[a].imag < lam[b].imag:
+        a, b = b, a
+    return i1, a, b
+
+
+def frequencies(
+    system: System,
+    s: float,
+    sdot: float = 0.0,
+    sddot: float = 0.0,
+    model: str = "n_mode",
+    kdp: float = 0.0,
+    kdq: float = 0.0,
+) -> Frequencies:
+    """Linear frequencies at cart position ``s`` with speed ``sdot`` and acceleration ``sddot``.
+
+    Parameters
+    ----------
+    system : System
+        ``omega_p``, ``omega_q`` are the (effective) spring frequencies; ``n_modes`` and
+        ``formulation`` select the model (``model="one_mode"`` uses the first mode only).
+    s, sdot, sddot : float
+        Frozen cart state (eq. 3.1).
+    model : {"n_mode", "one_mode"}
+        ``"one_mode"``: roots of the quartic (3.6); ``"n_mode"``: all ``n + 2`` frequencies of
+        the quadratic eigenvalue problem.
+    kdp, kdq : float
+        Velocity gains (the tuning uses the undamped system, kdp = kdq = 0).
+    """
+    s, sd, sdd = _check_state(s, sdot, sddot)
+    if model == "one_mode":
+        roots = np.roots(quartic_coefficients(system, s, sd, sdd))
+        pos = np.sort(roots[roots.real > 0].real)[::-1]
+        w2, w3 = (float(pos[0]), float(pos[1])) if pos.size >= 2 else (np.nan, np.nan)
+        if kdq != 0.0:
+            raise ValueError("kdq must be 0 for model='one_mode' (the quartic is undamped)")
+        wp = float(np.sqrt(system.omega_p**2 - kdp**2 / 4 + 0j).real)
+        omega = np.sort(np.array([wp, w2, w3]))
+        # decay rates: Im(Omega) for e^{i Omega t}; the p mode decays at kdp / 2
+        dec = np.array(
+            [kdp / 2 if w == wp else roots[np.argmin(np.abs(roots - w))].imag for w in omega]
+        )
+        return Frequencies(
+            omega=omega, decay=dec, omega1=float(wp), omega2=w2, omega3=w3, model=model
+        )
+    if model != "n_mode":
+        raise ValueError(f"model = {model!r} is not one of {', '.join(MODELS)}")
+    lam, share, _, _, _ = _n_mode(system, s, sd, sdd, kdp, kdq)
+    if lam.size < 3:
+        raise ValueError(f"no oscillatory modes at s = {s:g}, sdot = {sd:g} (unstable)")
+    i1, a, b = _pick(lam, share)
+    order = np.argsort(lam.imag)
+    return Frequencies(
+        omega=lam.imag[order],
+        decay=-lam.real[order],
+        omega1=float(lam[i1].imag),
+        omega2=float(lam[a].imag),
+        omega3=float(lam[b].imag),
+        model=model,
+    )
+
+
+def sigma_and_slope(
+    system: System, s: float, sd: float, sdd: float, model: str
+) -> tuple[float, float, float, float]:
+    """``(sigma, d sigma / d omega_q, Omega_2, Omega_3)``, the slope by eigenvalue perturbation.
+
+    Exact to rounding (no finite differences), so the minimum of sigma can be located by a
+    root finder on the slope to ~1e-14 in omega_q.
+    """
+    wq = system.omega_q
+    if model == "one_mode":
+        coeffs = quartic_coefficients(system, s, sd, sdd)
+        roots = np.roots(coeffs)
+        pos = roots[roots.real > 0]
+        pos = pos[np.argsort(pos.real)[::-1]]
+        if pos.size < 2:
+            return np.nan, np.nan, np.nan, np.nan
+        # P(W; wq): dW/dwq = -(dP/dwq) / (dP/dW); only the wq^2 terms depend on wq
+        c4i = coeffs[3] / (wq**2)  # i c4
+        w1 = coeffs[4] / (wq**2)
+        dP = np.poly1d(coeffs).deriv()
+
+        def slope(W: complex) -> complex:
+            dP_dwq2 = -(W**2) + c4i * W + w1
+            return -(dP_dwq2 * 2.0 * wq) / dP(W)
+
+        W2, W3 = pos[0], pos[1]
+        return (
+            float(W2.real - W3.real),
+            float((slope(W2) - slope(W3)).real),
+            float(W2.real),
+            float(W3.real),
+        )
+    lam, share, w, v, M = _n_mode(system, s, sd, sdd, 0.0, 0.0, with_vectors=True)
+    _, a, b = _pick(lam, share)
+    nx = M.shape[0]
+    # dA/dwq: only the (q, q) entry of -M^-1 K changes: d K_qq = 2 m wq
+    dK = np.zeros((nx, nx))
+    dK[1, 1] = 2.0 * system.m * wq
+    dA = np.zeros((2 * nx, 2 * nx))
+    dA[nx:, :nx] = -np.linalg.solve(M, dK)
+
+    def dlam(j: int) -> complex:
+        return complex(np.conj(w[:, j]) @ dA @ v[:, j] / (np.conj(w[:, j]) @ v[:, j]))
+
+    # Omega = -i lambda, so Re(dOmega) = Im(dlambda)
+    return (
+        float(lam[a].imag - lam[b].imag),
+        float((dlam(a) - dlam(b)).imag),
+        float(lam[a].imag),
+        float(lam[b].imag),
+    )
+
+
+# ------------------------------------------------------------------ exact references
+def _point_mass_det(beta: float, m: float, s: float) -> float:
+    """Frequency determinant of a clamped-free beam with a rigid point mass m at x = s.
+
+    Segment [0, s]: W = A (cosh bx - cos bx) + B (sinh bx - sin bx) (clamped end built in).
+    Segment [s, 1], in xi = 1 - x: W = C (cosh b xi + cos b xi) + D (sinh b xi + sin b xi)
+    (free end: W'' = W''' = 0 built in). At x = s: W, W', W'' continuous and
+    W'''(s+) - W'''(s-) = m omega^2 W(s) with omega = b^2 (from W'''' = omega^2 (1 + m delta) W).
+    Rows are scaled by powers of b and by e^{-b} so the determinant stays O(1).
+    """
+    b = beta
+    x = b * s
+    xi = b * (1.0 - s)
+    ch, sh, c, sn = math.cosh(x), math.sinh(x), math.cos(x), math.sin(x)
+    chx, shx, cx, sx = math.cosh(xi), math.sinh(xi), math.cos(xi), math.sin(xi)
+    # left functions and derivatives d^k/dx^k divided by b^k
+    L = np.array([[ch - c, sh - sn], [sh + sn, ch - c], [ch + c, sh + sn], [sh - sn, ch + c]])
+    # right functions: d/dx = -d/dxi
+    R = np.array(
+        [
+            [chx + cx, shx + sx],
+            [-(shx - sx), -(chx + cx)],
+            [chx - cx, shx - sx],
+            [-(shx + sx), -(chx - cx)],
+        ]
+    )
+    A = np.zeros((4, 4))
+    A[0, :2], A[0, 2:] = L[0], -R[0]
+    A[1, :2], A[1, 2:] = L[1], -R[1]
+    A[2, :2], A[2, 2:] = L[2], -R[2]
+    # jump: b^3 (R3 - L3) = m b^4 W(s)  ->  (R3 - L3) - m b L0 = 0
+    A[3, :2] = -L[3] - m * b * L[0]
+    A[3, 2:] = R[3]
+    return float(np.linalg.det(A) * math.exp(-b))
+
+
+def _roots_by_scan(fun: Any, count: int, hi: float) -> np.ndarray:
+    grid = np.linspace(1e-3, hi, int(hi * 400))
+    vals = np.array([fun(g) for g in grid])
+    roots = []
+    for i in np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0):
+        roots.append(brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps))
+        if len(roots) == count:
+            break
+    if len(roots) < count:
+        raise ValueError(f"found only {len(roots)} of {count} roots below beta = {hi:g}")
+    return np.asarray(roots)
+
+
+def exact_point_mass_frequencies(m: float, s: float, count: int = 4) -> np.ndarray:
+    """Exact frequencies ``omega = beta^2`` of a clamped-free beam carrying a rigid point mass.
+
+    Nondimensional (eq. 2.1): ``m`` is the mass ratio, ``s`` its position. For ``s = 1`` this
+    reduces to the classic ``1 + cos b cosh b + m b (cos b sinh b - sin b cosh b) = 0``.
+    """
+    m = _check_real("m", m, lo=0.0)
+    s = _check_real("s", s, lo=0.0, hi=1.0)
+    return _roots_by_scan(lambda b: _point_mass_det(b, m, s), count, 3.2 * count + 2) ** 2
+
+
+def exact_tip_spring_mass_frequencies(m: float, omega_q: float, count: int = 4) -> np.ndarray:
+    """Exact frequencies of a clamped-free beam with a spring-mass (2-DOF) attached at the tip.
+
+    The mass on its spring acts on the tip as a frequency-dependent mass
+    ``m omega_q^2 / (omega_q^2 - omega^2)``; clearing the pole gives
+    ``(omega_q^2 - b^4)(1 + cos b cosh b) + m omega_q^2 b (cos b sinh b - sin b cosh b) = 0``.
+    """
+    m = _check_real("m", m, lo=0.0)
+    wq2 = _check_real("omega_q", omega_q, lo=0.0, lo_open=True) ** 2
+
+    def g(b: float) -> float:
+        e = math.exp(-b)  # scale: cosh, sinh ~ e^b / 2
+        ch, sh = 0.5 * (1 + e * e), 0.5 * (1 - e * e)  # cosh b e^-b, sinh b e^-b
+        return (
+            (wq2 - b**4) * (e + math.cos(b) * ch)
+            + m * wq2 * b * (math.cos(b) * sh - math.sin(b) * ch)
+        ) / (1.0 + b**4)
+
+    return _roots_by_scan(g, count, 3.2 * count + 2 + math.sqrt(math.sqrt(wq2))) ** 2
+
+
+def galerkin_point_mass_frequencies(m: float, s: float, n: int) -> np.ndarray:
+    """Galerkin (n clamped-free modes) frequencies of the beam with a rigid point mass at s.
+
+    ``K a = omega^2 (I + m phi phi^T) a``: the beam block of :func:`linear_matrices` with the
+    mass rigidly attached (Rayleigh-Ritz, so these are upper bounds).
+    """
+    b = cantilever(n)
+    phi = b.values(s)
+    w2 = scipy.linalg.eigh(
+        b.stiffness_matrix(), b.mass_matrix() + m * np.outer(phi, phi), eigvals_only=True
+    )
+    return np.sqrt(w2)

@@ -1,0 +1,374 @@
+"""Internal-resonance tuning and the suppression controller (thesis sec. 3.2-3.3, Fig. 3.7).
+
+For a frozen cart state the gap ``sigma = Omega_2 - Omega_3`` between the pair that continues
+from the q mode and beam mode 1 is minimised over ``omega_q`` (``omega_q*``), and
+``omega_p = 2 Omega_3`` at ``omega_q*`` makes ``Omega_1 = 2 Omega_3``. The minimum is interior and
+smooth: it is located by a root finder on ``d sigma / d omega_q``, computed exactly by eigenvalue
+perturbation (:func:`beamcart.linear.sigma_and_slope`), to ~1e-12 in omega_q.
+
+For the one-mode model with the cart at rest the optimum is known in closed form: with
+``eps = m phi_1^2 / (1 + m phi_1^2)`` and ``w_1^2 = k_1^4 / (1 + m phi_1^2)``,
+``omega_q* = w_1 sqrt(1 - eps)`` and ``sigma_min = w_1 sqrt(eps / (1 - eps)) > 0``: the
+frequencies veer and sigma cannot reach zero once ``m phi_1(s)^2 > 0``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.optimize import brentq
+
+from .basis import cantilever
+from .linear import MODELS, frequencies, sigma_and_slope
+from .motion import Motion
+from .params import System, _check_real
+
+if TYPE_CHECKING:  # pragma: no cover
+    import xarray as xr
+
+__all__ = [
+    "InternalResonanceController",
+    "Tuning",
+    "TuningCurve",
+    "sweep_acceleration",
+    "sweep_mass",
+    "sweep_omega_q",
+    "tune",
+    "tuning_curve",
+]
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """The tuned spring frequencies at one cart state and the resulting linear frequencies."""
+
+    s: float
+    sdot: float
+    sddot: float
+    m: float
+    omega_q: float
+    omega_p: float
+    omega2: float
+    omega3: float
+    model: str
+
+    @property
+    def sigma(self) -> float:
+        return self.omega2 - self.omega3
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["sigma"] = self.sigma
+        return d
+
+
+def _slope(system: System, wq: float, s: float, sd: float, sdd: float, model: str) -> float:
+    return sigma_and_slope(dataclasses.replace(system, omega_q=wq), s, sd, sdd, model)[1]
+
+
+def tune(
+    system: System, s: float, sdot: float = 0.0, sddot: float = 0.0, model: str = "one_mode"
+) -> Tuning:
+    """``omega_q*`` minimising sigma at the given cart state, and ``omega_p = 2 Omega_3``.
+
+    Parameters
+    ----------
+    system : System
+        ``m``, ``n_modes`` and ``formulation`` are used (``omega_p``, ``omega_q`` are outputs).
+    s, sdot, sddot : float
+        Frozen cart state.
+    model : {"one_mode", "n_mode"}
+        The thesis tunes on the one-mode quartic (3.6); ``"n_mode"`` uses all ``n_modes``.
+    """
+    if model not in MODELS:
+        raise ValueError(f"model = {model!r} is not one of {', '.join(MODELS)}")
+    s = _check_real("s", s, lo=0.0, hi=1.0)
+    sd = _check_real("sdot", sdot, lo=-10.0, hi=10.0)
+    sdd = _check_real("sddot", sddot, lo=-100.0, hi=100.0)
+    b = cantilever(1)
+    phi1 = float(b.values(s)[0])
+    w1 = math.sqrt(b.k[0] ** 4 / (1.0 + system.m * phi1**2))
+    if system.m * phi1**2 < 1e-14:
+        # no coupling (cart at the clamp): sigma = |omega_q - w_1| has its minimum at w_1
+        wq = w1
+    else:
+        # bracket the sign change of d sigma/d omega_q around the rest-state estimate
+        guess = w1 / math.sqrt(1.0 + system.m * phi1**2)
+        lo, hi = 0.5 * guess, 1.5 * guess
+        g_lo = _slope(system, lo, s, sd, sdd, model)
+        g_hi = _slope(system, hi, s, sd, sdd, model)
+        grow = 0
+        while not (g_lo < 0 < g_hi):
+            lo, hi = 0.7 * lo, 1.3 * hi
+            g_lo = _slope(system, lo, s, sd, sdd, model)
+            g_hi = _slope(system, hi, s, sd, sdd, model)
+            grow += 1
+            if grow > 20 or not (np.isfinite(g_lo) and np.isfinite(g_hi)):
+                raise ValueError(f"no minimum of sigma found at s = {s:g} (m = {system.m:g})")
+        wq = brentq(
+            lambda w: _slope(system, w, s, sd, sdd, model),
+            lo,
+            hi,
+            xtol=1e-14,
+            rtol=4 * np.finfo(float).eps,
+            maxiter=200,
+        )
+    _, _, w2, w3 = sigma_and_slope(dataclasses.replace(system, omega_q=wq), s, sd, sdd, model)
+    return Tuning(
+        s=s,
+        sdot=sd,
+        sddot=sdd,
+        m=system.m,
+        omega_q=float(wq),
+        omega_p=2.0 * w3,
+        omega2=w2,
+        omega3=w3,
+        model=model,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class TuningCurve:
+    """Tuning along a coordinate (time, s, m or s''): arrays named like :class:`Tuning`."""
+
+    coord: str
+    x: np.ndarray
+    s: np.ndarray
+    sdot: np.ndarray
+    sddot: np.ndarray
+    m: np.ndarray
+    omega_q: np.ndarray
+    omega_p: np.ndarray
+    omega2: np.ndarray
+    omega3: np.ndarray
+    model: str
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return self.omega2 - self.omega3
+
+    def to_xarray(self) -> xr.Dataset:
+        import xarray as xr
+
+        names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
+        data = {k: ((self.coord,), getattr(self, k)) for k in names if k != self.coord}
+        data["sigma"] = ((self.coord,), self.sigma)
+        return xr.Dataset(data, coords={self.coord: self.x}, attrs={"model": self.model})
+
+    def to_csv(self, path: Any) -> None:
+        names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
+        cols = [self.x] + [getattr(self, k) for k in names if k != self.coord] + [self.sigma]
+        header = ",".join([self.coord, *[k for k in names if k != self.coord], "sigma"])
+        np.savetxt(
+            path, np.column_stack(cols), delimiter=",", header=header, comments="", fmt="%.12g"
+        )
+
+    def plot(self, **kw: Any) -> Any:
+        from .plots import tuning_plot
+
+        return tuning_plot(self, **kw)
+
+
+def _curve(coord: str, x: np.ndarray, items: list[Tuning], model: str) -> TuningCurve:
+    def col(name: str) -> np.ndarray:
+        return np.array([getattr(t, name) for t in items])
+
+    return TuningCurve(
+        coord=coord,
+        x=np.asarray(x, float),
+        s=col("s"),
+        sdot=col("sdot"),
+        sddot=col("sddot"),
+        m=col("m"),
+        omega_q=col("omega_q"),
+        omega_p=col("omega_p"),
+        omega2=col("omega2"),
+        omega3=col("omega3"),
+        model=model,
+    )
+
+
+def tuning_curve(
+    system: System, motion: Motion, t: np.ndarray, model: str = "one_mode"
+) -> TuningCurve:
+    """Tuning at each time of ``t`` along ``motion`` (Fig. 3.3 uses it vs s)."""
+    t = np.asarray(t, dtype=float)
+    s, sd, sdd = motion(t)
+    items = [
+        tune(system, float(a), float(b), float(c), model)
+        for a, b, c in zip(s, sd, sdd, strict=True)
+    ]
+    return _curve("t", t, items, model)
+
+
+def sweep_mass(
+    system: System,
+    masses: np.ndarray,
+    s: float = 0.9,
+    sdot: float = 0.0,
+    sddot: float = 0.0,
+    model: str = "one_mode",
+) -> TuningCurve:
+    """Tuning vs mass ratio at a fixed cart state (Fig. 3.4: s = 0.9, m = 0.1)."""
+    items = [tune(dataclasses.replace(system, m=float(m)), s, sdot, sddot, model) for m in masses]
+    return _curve("m", np.asarray(masses), items, model)
+
+
+def sweep_acceleration(
+    system: System, travel_times: np.ndarray, s: float = 0.9, model: str = "one_mode"
+) -> TuningCurve:
+    """Tuning vs s'' for the constant-deceleration traverse (Fig. 3.5-3.6) at position ``s``.
+
+    For ``s(t) = 2t/T - t^2/T^2`` the cart passes ``s`` with speed ``2 sqrt(1 - s) / T`` and
+    acceleration ``-2 / T^2``; T from 7 to 407 is the thesis's range.
+    """
+    T = np.asarray(travel_times, dtype=float)
+    sd = 2.0 * math.sqrt(1.0 - s) / T
+    sdd = -2.0 / T**2
+    items = [tune(system, s, float(a), float(b), model) for a, b in zip(sd, sdd, strict=True)]
+    return _curve("sddot", sdd, items, model)
+
+
+@dataclass(frozen=True, eq=False)
+class OmegaSweep:
+    """Omega_2, Omega_3 vs omega_q at a fixed cart state (Fig. 3.2)."""
+
+    omega_q: np.ndarray
+    omega2: np.ndarray
+    omega3: np.ndarray
+    s: float
+    sdot: float
+    sddot: float
+    label: str = ""
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return self.omega2 - self.omega3
+
+
+def sweep_omega_q(
+    system: System,
+    omega_q: np.ndarray,
+    s: float,
+    sdot: float = 0.0,
+    sddot: float = 0.0,
+    model: str = "one_mode",
+    label: str = "",
+) -> OmegaSweep:
+    """Omega_2 and Omega_3 for each ``omega_q`` (Fig. 3.2)."""
+    res = [
+        frequencies(dataclasses.replace(system, omega_q=float(w)), s, sdot, sddot, model)
+        for w in omega_q
+    ]
+    return OmegaSweep(
+        np.asarray(omega_q, float),
+        np.array([r.omega2 for r in res]),
+        np.array([r.omega3 for r in res]),
+        s,
+        sdot,
+        sddot,
+        label,
+    )
+
+
+# ------------------------------------------------------------------------------ controller
+def _grid(motion: Motion, t_end: float, dt: float) -> list[np.ndarray]:
+    """Per-piece time grids (pieces of the motion where s'' is smooth), spacing <= dt."""
+    edges = [b for b in motion.breaks if 0.0 <= b < t_end] + [min(t_end, motion.t_end)]
+    edges = sorted(set(edges))
+    grids = []
+    for a, b in itertools.pairwise(edges):
+        if b - a <= 0:
+            continue
+        n = max(4, math.ceil((b - a) / dt) + 1)
+        grids.append(np.linspace(a, b, n))
+    return grids
+
+
+@dataclass(frozen=True)
+class InternalResonanceController:
+    """Position gains that keep the mass tuned along the path, plus velocity damping (Fig. 3.7).
+
+    On a grid along the motion, ``omega_q*(t)`` and ``omega_p*(t) = 2 Omega_3(t)`` are computed
+    (:func:`tune`) and the gains ``K_q = omega_q^2 - omega_q*^2``, ``K_p = omega_p^2 - omega_p*^2``
+    are interpolated by C2 cubic splines, one per piece of the motion profile: the schedule is
+    smooth except where the prescribed acceleration itself jumps (e.g. at t1, t2 of a trapezoid),
+    so it adds no kinks for the adaptive integrator. After the motion ends, the gains hold.
+
+    Parameters
+    ----------
+    kdp, kdq : float
+        Velocity feedback gains (damping) on p and q, >= 0 for damping.
+    tuning : {"one_mode", "n_mode"}
+        Model used for the tuning (the thesis: one mode).
+    grid_dt : float
+        Largest spacing of the tuning grid (time units).
+    """
+
+    kdp: float = 0.0
+    kdq: float = 0.0
+    tuning: str = "one_mode"
+    grid_dt: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("kdp", "kdq"):
+            object.__setattr__(
+                self, name, _check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
+            )
+        if self.tuning not in MODELS:
+            raise ValueError(
+                f"controller.tuning = {self.tuning!r} is not one of {', '.join(MODELS)}"
+            )
+        object.__setattr__(
+            self, "grid_dt", _check_real("controller.grid_dt", self.grid_dt, lo=1e-3, hi=1e4)
+        )
+
+    def targets(self, system: System, motion: Motion, t: np.ndarray) -> TuningCurve:
+        """The tuning curve (target omega_q*, omega_p*) at times ``t``."""
+        return tuning_curve(system, motion, t, self.tuning)
+
+    def schedule(
+        self, system: System, motion: Motion, t_end: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        grids = _grid(motion, t_end, self.grid_dt)
+        if not grids:  # the cart never moves (e.g. Stationary): one constant tuning
+            fin = tune(system, motion.position(0.0), 0.0, 0.0, self.tuning)
+            const = [system.omega_p**2 - fin.omega_p**2, system.omega_q**2 - fin.omega_q**2]
+            return np.array([0.0, max(t_end, 1.0)]), np.array([[const]])
+        breaks: list[float] = []
+        coeffs: list[np.ndarray] = []
+        last = 0.0
+        for g in grids:
+            cur = self.targets(system, motion, g)
+            kp = system.omega_p**2 - cur.omega_p**2
+            kq = system.omega_q**2 - cur.omega_q**2
+            spl = CubicSpline(g, np.column_stack([kp, kq]), bc_type="not-a-knot")
+            # scipy: c[power (descending), piece, channel] -> ours: [piece, power ascending, ch]
+            coeffs.append(np.transpose(spl.c[::-1], (1, 0, 2)))
+            breaks.extend(g[:-1].tolist())
+            last = g[-1]
+        breaks.append(last)
+        c = np.concatenate(coeffs, axis=0)
+        if t_end > motion.t_end:  # cart at rest: hold the final values
+            tail = np.zeros((1, c.shape[1], 2))
+            s_end = motion.position(motion.t_end)
+            fin = tune(system, s_end, 0.0, 0.0, self.tuning)
+            tail[0, 0] = [system.omega_p**2 - fin.omega_p**2, system.omega_q**2 - fin.omega_q**2]
+            c = np.concatenate([c, tail], axis=0)
+            breaks.append(max(t_end, last + 1.0))
+        return np.asarray(breaks), np.ascontiguousarray(c)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": "internal_resonance",
+            "kdp": self.kdp,
+            "kdq": self.kdq,
+            "tuning": self.tuning,
+            "grid_dt": self.grid_dt,
+        }
