@@ -102,3 +102,18 @@ def test_rk45_on_scipy_backend():
         bc.System(), bc.Stationary(0.5), bc.Initial(), t_end=5.0, method="RK45", backend="scipy"
     )
     assert r.complete
+
+
+def test_effective_energy_equals_passive_without_gains_and_tracks_gains():
+    sysm = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
+    r = bc.simulate(sysm, bc.Stationary(0.6), bc.Initial(q=0.01), t_end=5.0, sample_dt=0.1)
+    assert_allclose(r.energy_effective, r.energy, rtol=1e-14)
+    g = bc.ConstantGains(kp=100.0, kq=40.0)
+    r = bc.simulate(
+        sysm, bc.Stationary(0.6), bc.Initial(q=0.01, p=0.02), t_end=5.0, controller=g, sample_dt=0.1
+    )
+    assert_allclose(r.gains["kq"], 40.0)
+    expect = r.energy - 0.5 * (100.0 * r.p**2 + 40.0 * r.q**2)
+    assert_allclose(r.energy_effective, expect, rtol=1e-12)
+    # constant gains act as springs of stiffness omega^2 - K: effective energy is conserved
+    assert np.ptp(r.energy_effective) / r.energy_effective[0] < 1e-6

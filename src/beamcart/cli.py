@@ -287,6 +287,43 @@ def _cmd_frequencies(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ----------------------------------------------------------------------------- reproduce
+def _add_reproduce(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out", default="out/reproduce", help="output directory (default out/reproduce)"
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="shorter FFTs and default tolerance (every figure is still made)",
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing output directory")
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    out = OutputDir(args.out, args.force)
+    try:
+        summary = reproduce(out.tmp, quick=args.quick, progress=lambda m: _log(args, f"  {m}"))
+        dest = out.commit()
+    except BaseException:
+        out.discard()
+        raise
+    sup = summary["suppression"]["lagrangian"]
+    _log(
+        args,
+        f"wrote {dest}/: {len(summary['figures'])} figures, summary.json, report.html "
+        f"({summary['wall_time_s']:.1f} s)",
+    )
+    _log(
+        args,
+        f"suppression (tip envelope at t = 200, detuned / tuned, same damping): "
+        f"{sup['tip_envelope_ratio_t200']:.3g}; open {dest / 'report.html'}",
+    )
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------------------- main
 _EXAMPLES = {
     "run": "beamcart run examples/set2.toml --out out/set2",
@@ -295,6 +332,7 @@ _EXAMPLES = {
         "beamcart tune --m 0.1 --s 0.9 --sdot 0.00333\n"
         "  beamcart tune --m 1 --profile trapezoid --out out/tuning"
     ),
+    "reproduce": "beamcart reproduce --quick --out out/demo",
     "frequencies": "beamcart frequencies --m 1 --s 0.5 --omega-q 2.4 --omega-p 4.2 --n-modes 8",
 }
 
@@ -311,6 +349,11 @@ COMMANDS: dict[
         "tune omega_q, omega_p for internal resonance (one state or along a path)",
         _add_tune,
         _cmd_tune,
+    ),
+    "reproduce": (
+        "run every thesis case; write every figure, summary.json, report.html",
+        _add_reproduce,
+        _cmd_reproduce,
     ),
     "frequencies": (
         "every linear frequency of the n-mode model at one cart state",

@@ -204,9 +204,9 @@ def _power(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
 
 @njit(cache=True)
 def _diagnostics(ts, ys, par, k, mb, mc, gb, gc):
-    """Per sample: energy parts (4), powers (2), s, s', tip deflection, deflection under cart."""
+    """Per sample: energy parts (4), powers (2), s, s', v(1), v(s), K_p, K_q."""
     n = k.size
-    out = np.empty((ts.size, 10))
+    out = np.empty((ts.size, 12))
     ph = np.empty((3, n))
     ev = np.empty((3, 1))
     gv = np.empty((3, 2))
@@ -229,6 +229,8 @@ def _diagnostics(ts, ys, par, k, mb, mc, gb, gc):
             vcart += ph[0, i] * y[2 + i]
         out[a, 8] = vtip
         out[a, 9] = vcart
+        out[a, 10] = gv[0, 0]
+        out[a, 11] = gv[0, 1]
     return out
 
 
@@ -325,7 +327,7 @@ class Kernel:
         return M
 
     def diagnostics(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Columns: E_beam, E_p, E_q, E_coupling, P_drive, P_control, s, s', v(1), v(s)."""
+        """Columns: E_beam, E_p, E_q, E_coupling, P_drive, P_control, s, s', v(1), v(s), Kp, Kq."""
         return _diagnostics(
             np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(y, dtype=float), *self.args()
         )

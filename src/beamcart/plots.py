@@ -11,7 +11,18 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from .result import Result
 
-__all__ = ["motion_plot", "omega_sweep_plot", "response_plot", "tuning_plot"]
+__all__ = [
+    "control_diagram_plot",
+    "energy_plot",
+    "envelope_compare_plot",
+    "greyscale_plot",
+    "motion_plot",
+    "omega_sweep_plot",
+    "psd_plot",
+    "response_plot",
+    "spectrogram_plot",
+    "tuning_plot",
+]
 
 
 def _figure(axes: Any, nrows: int, figsize: tuple[float, float]) -> tuple[Figure, np.ndarray]:
@@ -105,4 +116,166 @@ def motion_plot(
         a.grid(alpha=0.3)
     if title:
         ax[0].set_title(title)
+    return fig
+
+
+def _signals(result: Any) -> list[tuple[str, np.ndarray]]:
+    return [("(a) p", result.p), ("(b) q", result.q), ("(c) tip v(1,t)", result.tip)]
+
+
+def psd_plot(
+    spectra: Any,
+    omega3: float | None = None,
+    beam: Any = None,
+    axes: Any = None,
+    omega_max: float = 70.0,
+    title: str | None = None,
+) -> Figure:
+    """Power spectra of p, q and the tip (thesis Fig. 4.4 layout), log scale.
+
+    ``spectra`` is a list of (label, :class:`~beamcart.spectral.Spectrum`); dotted lines mark
+    multiples of ``omega3`` (even: long dashes) and dash-dot lines the beam frequencies ``beam``.
+    """
+    spectra = list(spectra)
+    fig, ax = _figure(axes, len(spectra), (7.0, 2.4 * len(spectra)))
+    for a, (label, sp) in zip(ax, spectra, strict=True):
+        k = sp.omega <= omega_max
+        a.semilogy(sp.omega[k], np.maximum(sp.power[k], 1e-300), "k-", lw=0.6)
+        if omega3:
+            for j in range(1, int(omega_max / omega3) + 1):
+                a.axvline(
+                    j * omega3, color="0.6" if j % 2 else "0.35", lw=0.5, ls=":" if j % 2 else "--"
+                )
+        for w in beam if beam is not None else []:
+            if w <= omega_max:
+                a.axvline(w, color="tab:red", lw=0.6, ls="-.")
+        a.set_ylabel(f"{label}\nmean sq. amplitude")
+        a.grid(alpha=0.2)
+    ax[-1].set_xlabel(r"$\omega$ (rad / unit time)")
+    if title:
+        ax[0].set_title(title, fontsize=9)
+    return fig
+
+
+def spectrogram_plot(
+    sg: Any, ax: Any = None, title: str | None = None, dynamic_range: float = 8.0
+) -> Figure:
+    """Spectrogram in grey scale, dark = high power, log scale (thesis Figs. 4.5-4.10)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 4.0), constrained_layout=True)
+    else:
+        fig = ax.figure
+    p = np.maximum(sg.power, 1e-300)
+    vmax = float(p.max())
+    im = ax.pcolormesh(
+        sg.t,
+        sg.omega,
+        p,
+        shading="nearest",
+        cmap="gray_r",
+        norm=LogNorm(vmin=vmax * 10.0**-dynamic_range, vmax=vmax),
+    )
+    fig.colorbar(im, ax=ax, label="power density")
+    ax.set_xlabel("t (segment centre)")
+    ax.set_ylabel(r"$\omega$ (rad / unit time)")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def greyscale_plot(dynamic_range: float = 8.0, ax: Any = None) -> Figure:
+    """The grey level used by the spectrograms (thesis Fig. 4.6): dark = high power."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.0, 1.4), constrained_layout=True)
+    else:
+        fig = ax.figure
+    levels = np.logspace(-dynamic_range, 0, 256)[None, :]
+    ax.imshow(np.log10(levels), aspect="auto", cmap="gray_r", extent=(-dynamic_range, 0, 0, 1))
+    ax.set_yticks([])
+    ax.set_xlabel("log10(power / max power)")
+    return fig
+
+
+def energy_plot(result: Any, ax: Any = None, title: str | None = None) -> Figure:
+    """Energy of beam, q and p (and coupling) over time, springs at controlled stiffness."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 3.2), constrained_layout=True)
+    else:
+        fig = ax.figure
+    parts = result.energy_parts_effective
+    for name, style in (("beam", "k-"), ("q", "b-"), ("p", "r-"), ("coupling", "g:")):
+        ax.plot(result.t, parts[name], style, lw=0.7, label=name)
+    ax.plot(result.t, result.energy_effective, color="0.5", lw=1.2, label="total")
+    ax.set_yscale("symlog", linthresh=1e-8)
+    ax.set_xlabel("t")
+    ax.set_ylabel("energy")
+    ax.legend(frameon=False, ncol=5, fontsize=8)
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def envelope_compare_plot(curves: Any, ax: Any = None, title: str | None = None) -> Figure:
+    """Tip-deflection envelopes of several runs on one log axis (suppression comparison)."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.0, 3.4), constrained_layout=True)
+    else:
+        fig = ax.figure
+    for label, t, env in curves:
+        ax.semilogy(t, np.maximum(env, 1e-16), lw=1, label=label)
+    ax.set_xlabel("t")
+    ax.set_ylabel("tip envelope")
+    ax.legend(frameon=False, fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig
+
+
+def control_diagram_plot() -> Figure:
+    """Conceptual control logic (thesis Fig. 3.7) as a block diagram."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8.0, 3.6), constrained_layout=True)
+    ax.set_xlim(0, 10)
+    ax.set_ylim(0, 5)
+    ax.axis("off")
+    boxes = {
+        "motion": (0.2, 2.0, "prescribed motion\ns, s', s''"),
+        "tune": (2.6, 2.0, "tuning (sec. 3.2)\nomega_q*, Omega_3"),
+        "b1": (5.2, 3.4, "1: K_p = omega_p^2 - (2 Omega_3)^2"),
+        "b3": (5.2, 0.6, "3: K_q = omega_q^2 - omega_q*^2"),
+        "b2": (8.0, 3.4, "2: p feedback\nK_p p + K_dp p'"),
+        "b4": (8.0, 0.6, "4: q feedback\nK_q q + K_dq q'"),
+    }
+    for x, y, text in boxes.values():
+        ax.text(
+            x + 0.9,
+            y + 0.45,
+            text,
+            ha="center",
+            va="center",
+            fontsize=8,
+            bbox={"boxstyle": "round", "fc": "white", "ec": "k"},
+        )
+    arrows = [
+        ((2.0, 2.45), (2.6, 2.45)),
+        ((4.4, 2.6), (5.3, 3.7)),
+        ((4.4, 2.3), (5.3, 1.1)),
+        ((7.2, 3.85), (8.0, 3.85)),
+        ((7.2, 1.05), (8.0, 1.05)),
+    ]
+    for a, b in arrows:
+        ax.annotate("", xy=b, xytext=a, arrowprops={"arrowstyle": "->"})
+    ax.text(9.0, 2.45, "beam + mass\n(eqs. 3.7-3.9)", ha="center", va="center", fontsize=8)
     return fig

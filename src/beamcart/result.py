@@ -79,7 +79,7 @@ def atomic_write(path: str | Path, write: Any) -> Path:
 
 
 # column layout of Result.diag (see Kernel.diagnostics)
-_D_EB, _D_EP, _D_EQ, _D_EC, _D_PD, _D_PC, _D_S, _D_SD, _D_TIP, _D_UNDER = range(10)
+_D_EB, _D_EP, _D_EQ, _D_EC, _D_PD, _D_PC, _D_S, _D_SD, _D_TIP, _D_UNDER, _D_KP, _D_KQ = range(12)
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,6 +176,32 @@ class Result:
         }
 
     @property
+    def gains(self) -> dict[str, np.ndarray]:
+        """Position gains ``K_p(t)``, ``K_q(t)`` applied by the controller."""
+        return {"kp": self.diag[:, _D_KP], "kq": self.diag[:, _D_KQ]}
+
+    @property
+    def energy_parts_effective(self) -> dict[str, np.ndarray]:
+        """As :attr:`energy_parts`, but the springs at their controlled stiffness.
+
+        ``p`` part: ``m p'^2/2 + m (omega_p^2 - K_p(t)) (p - p_e)^2 / 2`` (likewise q). This is
+        the vibration energy the controller leaves in the mass; with position feedback the
+        passive-spring energy of :attr:`energy` mostly measures the spring the controller cancels.
+        """
+        s = self.system
+        out = self.energy_parts
+        dp = self.p - s.p_e
+        dq = self.q - s.q_e
+        out["p"] = out["p"] - 0.5 * s.m * self.diag[:, _D_KP] * dp**2
+        out["q"] = out["q"] - 0.5 * s.m * self.diag[:, _D_KQ] * dq**2
+        return out
+
+    @property
+    def energy_effective(self) -> np.ndarray:
+        """Sum of :attr:`energy_parts_effective` (equals :attr:`energy` without gains)."""
+        return np.sum(list(self.energy_parts_effective.values()), axis=0)
+
+    @property
     def power_drive(self) -> np.ndarray:
         """Power the cart drive feeds into :attr:`energy`."""
         return self.diag[:, _D_PD]
@@ -242,6 +268,13 @@ class Result:
             "energy": (dims, self.energy, {"long_name": "mechanical energy (cart frame)"}),
             "power_drive": (dims, self.power_drive),
             "power_control": (dims, self.power_control),
+            "energy_effective": (
+                dims,
+                self.energy_effective,
+                {"long_name": "mechanical energy, springs at controlled stiffness"},
+            ),
+            "kp": (dims, self.gains["kp"], {"long_name": "position gain K_p"}),
+            "kq": (dims, self.gains["kq"], {"long_name": "position gain K_q"}),
         }
         for name, v in self.energy_parts.items():
             data[f"energy_{name}"] = (dims, v)

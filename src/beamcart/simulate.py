@@ -346,7 +346,7 @@ def simulate(
         "complete": message == "",
         "message": message or "ok",
     }
-    diag = kernel.diagnostics(t, y) if t.size else np.zeros((0, 10))
+    diag = kernel.diagnostics(t, y) if t.size else np.zeros((0, 12))
     return Result(
         t=t,
         y=y,

@@ -1,0 +1,258 @@
+"""Spectral analysis (thesis sec. 1.4.3, 4.2): resampling, Welch PSD, spectrograms, peak labels.
+
+Thin wrappers over :func:`scipy.signal.welch` and :func:`scipy.signal.spectrogram` that keep the
+sampling step with the data and express frequencies in **rad per unit (nondimensional) time**.
+How they differ from SciPy:
+
+* frequencies are angular, ``omega = 2 pi f``;
+* ``scaling="spectrum"`` is SciPy's ``"spectrum"``: the "mean squared amplitude" of the thesis
+  (a sinusoid ``A sin(w t)`` gives a peak of height ``A^2 / 2`` at ``w``; summing bins does not
+  give the mean square, because the Hann window spreads a line over ~1.5 bins);
+* ``scaling="density"`` is SciPy's ``"density"`` divided by ``2 pi``, a density per rad/unit time:
+  ``int P(omega) d omega`` equals the mean square of the signal (Parseval);
+* no detrending (the thesis analyses the raw response); one-sided; Hann window.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.signal
+from scipy.interpolate import CubicSpline
+
+from .params import _check_real
+
+__all__ = [
+    "THESIS_DT",
+    "THESIS_NFFT",
+    "Spectrogram",
+    "Spectrum",
+    "harmonic_fractions",
+    "label_peaks",
+    "psd",
+    "resample",
+    "spectrogram",
+]
+
+#: Mean step of the thesis's resampled record (sec. 4.3, Fig. 4.4) and its FFT length.
+THESIS_DT = 0.00529
+THESIS_NFFT = 32768
+
+
+def resample(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic-spline resampling of ``x(t)`` (any increasing ``t``) onto a uniform step ``dt``.
+
+    Not-a-knot cubic spline: the error is O(h^4) in the input spacing h for smooth signals.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if t.ndim != 1 or t.shape != x.shape[:1] or t.size < 4:
+        raise ValueError("t must be 1-D with >= 4 samples, matching the first axis of x")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    dt = _check_real("dt", dt, lo=0.0, lo_open=True, hi=float(t[-1] - t[0]))
+    tu = t[0] + dt * np.arange(math.floor((t[-1] - t[0]) / dt + 1e-9) + 1)
+    return tu, CubicSpline(t, x, axis=0)(tu)
+
+
+def _uniform_dt(t: np.ndarray) -> float:
+    d = np.diff(np.asarray(t, dtype=float))
+    if d.size == 0 or np.ptp(d) > 1e-6 * d.mean():
+        raise ValueError("samples must be uniformly spaced (use beamcart.spectral.resample)")
+    return float(d.mean())
+
+
+@dataclass(frozen=True, eq=False)
+class Spectrum:
+    """One-sided Welch power spectrum.
+
+    Attributes
+    ----------
+    omega : numpy.ndarray
+        Angular frequencies (rad per unit time).
+    power : numpy.ndarray
+        Power per frequency bin (``scaling="spectrum"``) or density per rad/unit time.
+    scaling : str
+    dt : float
+        Sampling step used.
+    nperseg, noverlap, segments : int
+        Welch parameters and the number of averaged segments.
+    """
+
+    omega: np.ndarray
+    power: np.ndarray
+    scaling: str
+    dt: float
+    nperseg: int
+    noverlap: int
+    segments: int
+
+    @property
+    def resolution(self) -> float:
+        """Bin spacing in rad per unit time, ``2 pi / (nperseg dt)``."""
+        return 2.0 * math.pi / (self.nperseg * self.dt)
+
+    def band(self, lo: float, hi: float) -> Spectrum:
+        """The part of the spectrum with ``lo <= omega <= hi`` (zoomed band)."""
+        k = (self.omega >= lo) & (self.omega <= hi)
+        return Spectrum(
+            self.omega[k],
+            self.power[k],
+            self.scaling,
+            self.dt,
+            self.nperseg,
+            self.noverlap,
+            self.segments,
+        )
+
+
+def _welch_params(n: int, nperseg: int | None, noverlap: int | None) -> tuple[int, int]:
+    nps = THESIS_NFFT if nperseg is None else int(nperseg)
+    if nps < 8:
+        raise ValueError(f"nperseg = {nps} must be >= 8")
+    nps = min(nps, n)  # "where the record allows"
+    nov = nps // 2 if noverlap is None else int(noverlap)
+    if not 0 <= nov < nps:
+        raise ValueError(f"noverlap = {nov} must be in [0, nperseg = {nps})")
+    return nps, nov
+
+
+def psd(
+    t: np.ndarray,
+    x: np.ndarray,
+    nperseg: int | None = None,
+    noverlap: int | None = None,
+    scaling: str = "spectrum",
+) -> Spectrum:
+    """One-sided Welch PSD of uniformly sampled ``x(t)`` with a Hann window.
+
+    ``nperseg`` defaults to the thesis's 32768 (or the whole record if shorter), ``noverlap`` to
+    half a segment. See the module docstring for the two scalings.
+    """
+    if scaling not in ("spectrum", "density"):
+        raise ValueError(f"scaling = {scaling!r} is not one of spectrum, density")
+    dt = _uniform_dt(t)
+    x = np.asarray(x, dtype=float)
+    nps, nov = _welch_params(x.size, nperseg, noverlap)
+    f, p = scipy.signal.welch(
+        x,
+        fs=1.0 / dt,
+        window="hann",
+        nperseg=nps,
+        noverlap=nov,
+        detrend=False,
+        return_onesided=True,
+        scaling=scaling,
+    )
+    if scaling == "density":
+        p = p / (2.0 * math.pi)
+    segments = 1 + (x.size - nps) // (nps - nov)
+    return Spectrum(2.0 * math.pi * f, p, scaling, dt, nps, nov, segments)
+
+
+@dataclass(frozen=True, eq=False)
+class Spectrogram:
+    """Short-time power: ``power[frequency, time]`` at segment-centre times ``t``."""
+
+    t: np.ndarray
+    omega: np.ndarray
+    power: np.ndarray
+    dt: float
+    nperseg: int
+    noverlap: int
+
+    def band(self, lo: float, hi: float) -> Spectrogram:
+        k = (self.omega >= lo) & (self.omega <= hi)
+        return Spectrogram(
+            self.t, self.omega[k], self.power[k], self.dt, self.nperseg, self.noverlap
+        )
+
+
+def spectrogram(
+    t: np.ndarray, x: np.ndarray, nperseg: int = 2048, noverlap: int | None = None
+) -> Spectrogram:
+    """Spectrogram on short overlapped Hann segments (default 2048 samples, 75 % overlap).
+
+    Power density per rad/unit time (SciPy ``scaling="density"`` / 2 pi); times are segment
+    centres measured from ``t[0]``.
+    """
+    dt = _uniform_dt(t)
+    x = np.asarray(x, dtype=float)
+    nps, nov = _welch_params(x.size, nperseg, 3 * nperseg // 4 if noverlap is None else noverlap)
+    f, tt, p = scipy.signal.spectrogram(
+        x,
+        fs=1.0 / dt,
+        window="hann",
+        nperseg=nps,
+        noverlap=nov,
+        detrend=False,
+        scaling="density",
+        mode="psd",
+    )
+    return Spectrogram(float(t[0]) + tt, 2.0 * math.pi * f, p / (2.0 * math.pi), dt, nps, nov)
+
+
+def label_peaks(
+    spec: Spectrum,
+    omega3: float,
+    beam: np.ndarray | None = None,
+    count: int = 12,
+    tol: float | None = None,
+) -> list[dict[str, Any]]:
+    """The ``count`` most prominent peaks, each labelled by the nearest multiple of Omega_3.
+
+    Returns dicts ``omega``, ``power``, ``multiple`` (nearest integer k of k Omega_3),
+    ``offset`` (omega - k Omega_3), ``parity`` ("even"/"odd"), and ``beam`` (index of a beam
+    frequency within ``tol``, default 3 bins, else None).
+    """
+    omega3 = _check_real("omega3", omega3, lo=0.0, lo_open=True)
+    tol = 3 * spec.resolution if tol is None else tol
+    logp = np.log10(np.maximum(spec.power, 1e-300))
+    idx, props = scipy.signal.find_peaks(logp, prominence=0.5)
+    order = np.argsort(props["prominences"])[::-1][:count]
+    out = []
+    for i in sorted(idx[order], key=lambda j: spec.omega[j]):
+        w = float(spec.omega[i])
+        k = max(1, round(w / omega3))
+        nb = None
+        if beam is not None and len(beam):
+            j = int(np.argmin(np.abs(np.asarray(beam) - w)))
+            nb = j + 1 if abs(beam[j] - w) <= tol else None
+        out.append(
+            {
+                "omega": w,
+                "power": float(spec.power[i]),
+                "multiple": int(k),
+                "offset": w - k * omega3,
+                "parity": "even" if k % 2 == 0 else "odd",
+                "beam": nb,
+            }
+        )
+    return out
+
+
+def harmonic_fractions(
+    sg: Spectrogram, omega3: np.ndarray, kmax: int = 8, halfwidth: float = 0.25
+) -> dict[str, Any]:
+    """Share of power near even vs odd multiples of a time-varying Omega_3, per time slice.
+
+    For each slice, bins with ``|omega / Omega_3(t) - k| < halfwidth`` (k = 1..kmax) are summed
+    into an even-k and an odd-k total; ``even_fraction = even / (even + odd)``. The record value
+    weights slices by their harmonic power.
+    """
+    omega3 = np.asarray(omega3, dtype=float)
+    if omega3.shape != sg.t.shape:
+        raise ValueError("omega3 must give one value per spectrogram time slice")
+    ratio = sg.omega[:, None] / omega3[None, :]
+    k = np.rint(ratio)
+    near = (np.abs(ratio - k) < halfwidth) & (k >= 1) & (k <= kmax)
+    even = np.where(near & (k % 2 == 0), sg.power, 0.0).sum(axis=0)
+    odd = np.where(near & (k % 2 == 1), sg.power, 0.0).sum(axis=0)
+    tot = even + odd
+    with np.errstate(invalid="ignore"):
+        frac = np.where(tot > 0, even / tot, np.nan)
+    weighted = float(np.nansum(even) / np.nansum(tot)) if np.nansum(tot) > 0 else float("nan")
+    return {"t": sg.t, "even_fraction": frac, "record_even_fraction": weighted}
