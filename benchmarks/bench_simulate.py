@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--atol", type=float, default=1e-11)
     args = ap.parse_args(argv)
 
-    system = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
+    system = bc.System(m=1.0, omega_p=24.0, omega_q=20.0)
     motion = bc.Trapezoid()
     ctl = bc.InternalResonanceController(kdp=0.3, kdq=0.3)
     initial = bc.Initial(tip=0.1, p=1e-5, q=1e-5)
@@ -87,13 +87,38 @@ def main(argv=None) -> int:
         )
     )
     rows["b_scipy_dop853_compiled_rhs"] = dict(nfev=sol_b.nfev, cpu=cpu, wall=wall)
+    from beamcart import tuning
+
+    tuning._TARGET_CACHE.clear()  # (c) pays for its own gain schedule, as a single run would
     res_c, cpu, wall = _cpu(
         lambda: bc.simulate(
             system, motion, initial, t_end, ctl, rtol=rtol, atol=atol, sample_dt=0.01
         )
     )
+    st = res_c.stats
     rows["c_fast"] = dict(
-        steps=res_c.stats["steps"], nfev=res_c.stats["rhs_evals"], cpu=cpu, wall=wall
+        steps=st["steps"],
+        nfev=st["rhs_evals"],
+        cpu=cpu,
+        wall=wall,
+        setup_s=st["setup_time"],
+        integrate_s=st["wall_time"],
+        diagnostics_s=st["diagnostics_time"],
+    )
+    # the same again: the gain schedule's tuning targets now come from the cache
+    res_c2, cpu2, wall2 = _cpu(
+        lambda: bc.simulate(
+            system, motion, initial, t_end, ctl, rtol=rtol, atol=atol, sample_dt=0.01
+        )
+    )
+    st2 = res_c2.stats
+    rows["c_fast_cached_schedule"] = dict(
+        nfev=st2["rhs_evals"],
+        cpu=cpu2,
+        wall=wall2,
+        setup_s=st2["setup_time"],
+        integrate_s=st2["wall_time"],
+        diagnostics_s=st2["diagnostics_time"],
     )
     # compiled RHS alone, no integrator: cost per call in a tight compiled loop
     from beamcart.model import _rhs_into
@@ -134,7 +159,11 @@ def main(argv=None) -> int:
         },
         "runs": rows,
         "compiled_rhs_alone_us": rhs_us,
-        "fast_integrator_overhead": rows["c_fast"]["us_per_rhs"] / rhs_us,
+        "fast_integrator_overhead": rows["c_fast"]["integrate_s"]
+        / rows["c_fast"]["nfev"]
+        * 1e6
+        / rhs_us,
+        "fast_integration_speedup_vs_a": base / rows["c_fast"]["integrate_s"],
         "first_call_wall_s": compile_wall,
         "max_tip_deviation_c_vs_a": dev,
         "max_tip": float(np.max(np.abs(res_c.tip))),
@@ -149,6 +178,13 @@ def main(argv=None) -> int:
             f"{name:32s} {r['nfev']:9d} {r['cpu']:9.3f} {r['us_per_rhs']:8.2f} "
             f"{r['speedup_vs_a']:9.1f}"
         )
+    c = rows["c_fast"]
+    print(
+        f"(c) breakdown: setup (gain schedule) {c['setup_s']:.3f} s, integration "
+        f"{c['integrate_s']:.3f} s, diagnostics {c['diagnostics_s']:.3f} s; cached schedule: "
+        f"setup {rows['c_fast_cached_schedule']['setup_s']:.3f} s"
+    )
+    print(f"integration alone: {out['fast_integration_speedup_vs_a']:.0f}x faster than (a)")
     print(
         f"compiled RHS alone: {rhs_us:.3f} us/call; fast loop costs "
         f"{out['fast_integrator_overhead']:.2f}x that per RHS evaluation"

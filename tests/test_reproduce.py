@@ -4,6 +4,7 @@ import json
 import shutil
 import subprocess
 import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -85,3 +86,19 @@ def test_report_renders_every_figure_in_headless_chromium(repro):
         dom = subprocess.run(cmd, capture_output=True, text=True, timeout=180).stdout
     n = json.loads((repro / "summary.json").read_text())["figures"]
     assert f'data-rendered="{len(n)}/{len(n)}"' in dom, dom[-500:]
+
+
+def test_example_configs_match_the_reproduced_cases():
+    # examples/setN.toml are the user-facing copies of the reproduction's cases
+    from beamcart.config import load_config
+    from beamcart.reproduce import CASES
+
+    root = Path(__file__).resolve().parents[1] / "examples"
+    for case in CASES:
+        path = root / f"{case.name}.toml"
+        if not path.exists():
+            continue
+        cfg = load_config(path)
+        ref = case.config(cfg.solver)
+        assert cfg.to_dict() == ref.to_dict(), case.name
+    assert {p.stem for p in root.glob("set*.toml")} >= {"set1", "set2", "set3", "set4"}

@@ -68,13 +68,15 @@ class System:
         energy-consistent. ``"thesis"``: the printed equations (2.30)-(2.32)/(3.7)-(3.9), which
         drop the slope-variation terms of the beam rows. See ``docs/model.md``.
 
-    The defaults ``omega_p = 12``, ``omega_q = 8`` are the *detuned* set used for the
-    non-resonant case (Fig. 4.2); the resonant cases schedule the gains along the path.
+    The defaults ``omega_p = 24``, ``omega_q = 20`` are the *detuned* set of the non-resonant case
+    (Fig. 4.2): far above the m = 1 tuning curves (omega_q* <= 3.52, 2 Omega_3 <= 7.04) and, of a
+    grid of candidates simulated along the traverse, the one where the mass moves least
+    (``docs/validation.md``). The resonant cases schedule the gains along the path.
     """
 
     m: float = 1.0
-    omega_p: float = 12.0
-    omega_q: float = 8.0
+    omega_p: float = 24.0
+    omega_q: float = 20.0
     p_e: float = 0.0
     q_e: float = 0.0
     n_modes: int = 4

@@ -10,8 +10,10 @@ and the default tolerance; the full mode resamples to the thesis's step (0.00529
 Choices the thesis leaves open (documented in ``docs/validation.md``):
 
 * the trapezoid t1 = 100, t2 = 300, t3 = 400 (SYSTEM.md sec. 3);
-* the non-resonant case uses fixed omega_p = 12, omega_q = 8, well above the m = 1 tuning curves
-  (omega_q* <= 3.52, 2 Omega_3 <= 7.04 along the path);
+* the non-resonant case uses fixed omega_p = 24, omega_q = 20, well above the m = 1 tuning curves
+  (omega_q* <= 3.52, 2 Omega_3 <= 7.04 along the path) and the quietest of a simulated grid
+  (with 12, 8 the cart passes a sum-type combination resonance Omega_1 = Omega_3 + Omega_2 at
+  t ~ 217);
 * tuning on the one-mode model, as the thesis; the controller schedules the gains every 2 time
   units with splines;
 * Chapter 3 figures use m = 0.1, Chapter 4 m = 1 (as the thesis).
@@ -45,7 +47,7 @@ from .tuning import (
 
 __all__ = ["CASES", "Case", "reproduce"]
 
-DETUNED = {"omega_p": 12.0, "omega_q": 8.0}
+DETUNED = {"omega_p": 24.0, "omega_q": 20.0}
 
 
 @dataclass(frozen=True)

@@ -320,12 +320,14 @@ def simulate(
     t_end, rtol, atol, sample_dt, max_step = _validate(
         system, motion, initial, t_end, method, rtol, atol, sample_dt, backend, max_step
     )
+    setup0 = time.perf_counter()
     gains = ctl.schedule(system, motion, t_end)
     kernel = make_kernel(system, motion, gains, kdp=ctl.kdp, kdq=ctl.kdq)
     y0 = initial.state(system)
     t_out = _sample_times(t_end, sample_dt)
     bar = _Progress(progress, t_end)
     wall0 = time.perf_counter()
+    setup = wall0 - setup0
     run = _run_fast if backend == "fast" else _run_scipy
     try:
         filled, out, message = run(kernel, y0, t_out, method, rtol, atol, max_step, bar)
@@ -343,10 +345,13 @@ def simulate(
         "sample_dt": sample_dt,
         "t_end": t_end,
         "wall_time": wall,
+        "setup_time": setup,
         "complete": message == "",
         "message": message or "ok",
     }
+    diag0 = time.perf_counter()
     diag = kernel.diagnostics(t, y) if t.size else np.zeros((0, 12))
+    stats["diagnostics_time"] = time.perf_counter() - diag0
     return Result(
         t=t,
         y=y,

@@ -336,33 +336,24 @@ class InternalResonanceController:
     def schedule(
         self, system: System, motion: Motion, t_end: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        grids = _grid(motion, t_end, self.grid_dt)
-        if not grids:  # the cart never moves (e.g. Stationary): one constant tuning
-            fin = tune(system, motion.position(0.0), 0.0, 0.0, self.tuning)
-            const = [system.omega_p**2 - fin.omega_p**2, system.omega_q**2 - fin.omega_q**2]
-            return np.array([0.0, max(t_end, 1.0)]), np.array([[const]])
-        breaks: list[float] = []
-        coeffs: list[np.ndarray] = []
-        last = 0.0
-        for g in grids:
-            cur = self.targets(system, motion, g)
-            kp = system.omega_p**2 - cur.omega_p**2
-            kq = system.omega_q**2 - cur.omega_q**2
-            spl = CubicSpline(g, np.column_stack([kp, kq]), bc_type="not-a-knot")
-            # scipy: c[power (descending), piece, channel] -> ours: [piece, power ascending, ch]
-            coeffs.append(np.transpose(spl.c[::-1], (1, 0, 2)))
-            breaks.extend(g[:-1].tolist())
-            last = g[-1]
-        breaks.append(last)
-        c = np.concatenate(coeffs, axis=0)
-        if t_end > motion.t_end:  # cart at rest: hold the final values
-            tail = np.zeros((1, c.shape[1], 2))
-            s_end = motion.position(motion.t_end)
-            fin = tune(system, s_end, 0.0, 0.0, self.tuning)
-            tail[0, 0] = [system.omega_p**2 - fin.omega_p**2, system.omega_q**2 - fin.omega_q**2]
-            c = np.concatenate([c, tail], axis=0)
-            breaks.append(max(t_end, last + 1.0))
-        return np.asarray(breaks), np.ascontiguousarray(c)
+        """Gain schedule ``(breaks, coeffs)``; the tuning targets are cached.
+
+        The targets omega_q*(t), omega_p*(t) depend on m, n_modes, formulation, the tuning
+        model, the motion and the grid, not on the passive springs or the velocity gains, so a
+        sweep over gains computes them once per process (:func:`_cached_targets`).
+        """
+        key = (
+            system.m,
+            system.n_modes,
+            system.formulation,
+            self.tuning,
+            self.grid_dt,
+            float(t_end),
+            motion.breaks.tobytes(),
+            motion.coeffs.tobytes(),
+        )
+        targets = _cached_targets(key, system, motion, float(t_end), self.tuning, self.grid_dt)
+        return _schedule_from_targets(system, targets, float(t_end))
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -372,3 +363,57 @@ class InternalResonanceController:
             "tuning": self.tuning,
             "grid_dt": self.grid_dt,
         }
+
+
+_TARGET_CACHE: dict[tuple[Any, ...], Any] = {}
+_TARGET_CACHE_MAX = 64
+
+
+def _cached_targets(
+    key: tuple[Any, ...], system: System, motion: Motion, t_end: float, tuning: str, grid_dt: float
+) -> Any:
+    """Tuning targets per motion piece ``[(grid, omega_p*, omega_q*)]`` and the rest value."""
+    hit = _TARGET_CACHE.get(key)
+    if hit is not None:
+        return hit
+    grids = _grid(motion, t_end, grid_dt)
+    pieces = []
+    for g in grids:
+        cur = tuning_curve(system, motion, g, tuning)
+        pieces.append((g, cur.omega_p, cur.omega_q))
+    rest = None
+    if not grids or t_end > motion.t_end:
+        fin = tune(system, motion.position(motion.t_end if grids else 0.0), 0.0, 0.0, tuning)
+        rest = (fin.omega_p, fin.omega_q)
+    value = (pieces, rest)
+    if len(_TARGET_CACHE) >= _TARGET_CACHE_MAX:
+        _TARGET_CACHE.pop(next(iter(_TARGET_CACHE)))
+    _TARGET_CACHE[key] = value
+    return value
+
+
+def _schedule_from_targets(
+    system: System, targets: Any, t_end: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Splines of K_p = omega_p^2 - omega_p*^2, K_q = omega_q^2 - omega_q*^2 per motion piece."""
+    pieces, rest = targets
+    wp2, wq2 = system.omega_p**2, system.omega_q**2
+    if not pieces:  # the cart never moves (e.g. Stationary): one constant tuning
+        const = [wp2 - rest[0] ** 2, wq2 - rest[1] ** 2]
+        return np.array([0.0, max(t_end, 1.0)]), np.array([[const]])
+    breaks: list[float] = []
+    coeffs: list[np.ndarray] = []
+    for g, wp_t, wq_t in pieces:
+        spl = CubicSpline(g, np.column_stack([wp2 - wp_t**2, wq2 - wq_t**2]), bc_type="not-a-knot")
+        # scipy: c[power (descending), piece, channel] -> ours: [piece, power ascending, channel]
+        coeffs.append(np.transpose(spl.c[::-1], (1, 0, 2)))
+        breaks.extend(g[:-1].tolist())
+    last = float(pieces[-1][0][-1])
+    breaks.append(last)
+    c = np.concatenate(coeffs, axis=0)
+    if rest is not None:  # cart at rest after the motion: hold the final values
+        tail = np.zeros((1, c.shape[1], 2))
+        tail[0, 0] = [wp2 - rest[0] ** 2, wq2 - rest[1] ** 2]
+        c = np.concatenate([c, tail], axis=0)
+        breaks.append(max(t_end, last + 1.0))
+    return np.asarray(breaks), np.ascontiguousarray(c)
