@@ -26,3 +26,20 @@ def test_settling_time():
     # envelope ~ exp(-0.05 (t - 5)) < 0.05 * env(0) ~ 0.05 -> t ~ 5 + ln(20)/0.05 = 64.9
     assert abs(ts - (5 + np.log(20) / 0.05)) < 1.0
     assert settling_time(t, np.cos(3 * t)) is None  # never settles
+
+
+def test_energy_transfer_order_in_tuned_case():
+    # thesis sec. 4.3: with the beam excited and the system tuned, energy reaches q before p
+    import beamcart as bc
+    from beamcart.metrics import energy_transfer
+
+    r = bc.simulate(
+        bc.System(m=1.0),
+        bc.Trapezoid(),
+        bc.Initial(),
+        controller=bc.InternalResonanceController(),
+        sample_dt=0.05,
+    )
+    first = energy_transfer(r, 0.1)
+    assert first["beam"] == 0.0
+    assert first["q"] is not None and first["p"] is not None and first["q"] < first["p"]

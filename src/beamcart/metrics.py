@@ -23,6 +23,7 @@ from .result import Result
 __all__ = [
     "ENVELOPE_TIMES",
     "energy_partition",
+    "energy_transfer",
     "envelope",
     "envelope_at",
     "settling_time",
@@ -89,6 +90,20 @@ def energy_partition(result: Result) -> dict[str, np.ndarray]:
     return out
 
 
+def energy_transfer(result: Result, share: float = 0.1) -> dict[str, float | None]:
+    """First time each part (beam, q, p) holds at least ``share`` of the energy.
+
+    Springs at controlled stiffness (:meth:`Result.energy_parts_effective`); ``None`` if never.
+    Tells the order in which energy moves between the subsystems (thesis sec. 4.3).
+    """
+    part = energy_partition(result)
+    out: dict[str, float | None] = {}
+    for name in ("beam", "q", "p"):
+        idx = np.flatnonzero(part[f"{name}_share"] >= share)
+        out[name] = float(result.t[idx[0]]) if idx.size else None
+    return out
+
+
 def suppression_ratio(
     a: Result, b: Result, t: float = 200.0, signal: str = "tip", window: float = 10.0
 ) -> float:
@@ -118,4 +133,5 @@ def summarize(result: Result, window: float = 10.0, fraction: float = 0.05) -> d
         "definition": "springs at controlled stiffness (Result.energy_effective)",
     }
     out["settling"] = {"fraction": fraction, "window": window}
+    out["energy_first_10pct"] = energy_transfer(result, 0.1)
     return out
