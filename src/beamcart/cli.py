@@ -324,6 +324,57 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------------- sweep
+def _add_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", help="sweep TOML ([base] config + [grid] or [[runs]])")
+    p.add_argument("--out", required=True, help="sweep directory (resumed if it exists)")
+    p.add_argument(
+        "--executor",
+        choices=("serial", "process", "dask"),
+        default="dask",
+        help="where runs execute (default dask: a LocalCluster unless --scheduler)",
+    )
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 2,
+        help="worker processes for process/dask (default: CPU count)",
+    )
+    p.add_argument("--force", action="store_true", help="discard an existing sweep directory")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .config import ConfigError
+    from .sweep import load_sweep, run_sweep
+
+    try:
+        sweep = load_sweep(args.spec)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    out = Path(args.out)
+    if args.force and out.exists():
+        shutil.rmtree(out)
+    if args.scheduler and args.executor != "dask":
+        raise UsageError("--scheduler needs --executor dask")
+    info = run_sweep(
+        sweep,
+        out,
+        executor=args.executor,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.quiet and sys.stderr.isatty(),
+        log=lambda m: _log(args, m),
+    )
+    _log(
+        args,
+        f"wrote {out}/table.nc and table.csv: {info['runs']} runs ({info['ran']} run now, "
+        f"{info['skipped']} resumed, {info['failed']} incomplete) in "
+        f"{info['wall_time_s']:.1f} s",
+    )
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------------------- main
 _EXAMPLES = {
     "run": "beamcart run examples/set2.toml --out out/set2",
@@ -333,6 +384,7 @@ _EXAMPLES = {
         "  beamcart tune --m 1 --profile trapezoid --out out/tuning"
     ),
     "reproduce": "beamcart reproduce --quick --out out/demo",
+    "sweep": "beamcart sweep examples/sweep_gains.toml --out out/sweep --workers 2",
     "frequencies": "beamcart frequencies --m 1 --s 0.5 --omega-q 2.4 --omega-p 4.2 --n-modes 8",
 }
 
@@ -354,6 +406,11 @@ COMMANDS: dict[
         "run every thesis case; write every figure, summary.json, report.html",
         _add_reproduce,
         _cmd_reproduce,
+    ),
+    "sweep": (
+        "run a grid of configs (resumable; serial, process or Dask executor)",
+        _add_sweep,
+        _cmd_sweep,
     ),
     "frequencies": (
         "every linear frequency of the n-mode model at one cart state",
