@@ -95,3 +95,43 @@ def test_help_has_examples(capsys):
         main(["run", "--help"])
     assert exc.value.code == 0
     assert "example:" in capsys.readouterr().out
+
+
+def test_physical_units_config_converts_with_eq_2_1(tmp_path):
+    import math
+
+    from beamcart.config import load_config
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    cfg = load_config(root / "examples" / "physical_steel_strip.toml")
+    l, A, rho, I, E, M = 2.0, 2.5e-4, 7850.0, 5.208e-10, 2.1e11, 3.925
+    tau = math.sqrt(rho * A * l**4 / (E * I))
+    assert cfg.system.m == pytest.approx(M / (rho * A * l))
+    assert cfg.system.omega_p == pytest.approx(math.sqrt(2000.0 / M) * tau)
+    assert cfg.motion.t3 == pytest.approx(40.0 / tau)
+    assert cfg.initial.tip == pytest.approx(0.05 / l)
+    assert cfg.controller.kdp == pytest.approx(5.0 * tau / M)
+    assert cfg.solver.t_end == pytest.approx(40.0 / tau)
+    assert cfg.provenance["scales"]["time_s"] == pytest.approx(tau)
+    out = tmp_path / "o"
+    assert (
+        main(
+            [
+                "run",
+                str(root / "examples" / "physical_steel_strip.toml"),
+                "--out",
+                str(out),
+                "-q",
+                "--no-plot",
+            ]
+        )
+        == 0
+    )
+    s = json.loads((out / "summary.json").read_text())
+    assert s["physical_units"]["scales"]["time_s"] == pytest.approx(tau)
+
+
+def test_physical_and_system_together_is_an_error(tmp_path, capsys):
+    cfg = _write(tmp_path, "[physical]\nlength = 1.0\n[system]\nm = 1.0\n")
+    assert main(["validate", str(cfg)]) == 2
+    assert "not both" in capsys.readouterr().err

@@ -56,6 +56,16 @@ def write_json(path: Path, data: Any) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text + "\n"))
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 class OutputDir:
     """Build an output directory in a temporary sibling and move it into place at the end.
 
@@ -72,14 +82,27 @@ class OutputDir:
                 f"--out {self.dest} already exists and is not empty (use --force to replace it)"
             )
         self.dest.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.dest.name}.", dir=self.dest.parent))
+        self._clean_stale()
+        self.tmp = Path(
+            tempfile.mkdtemp(prefix=f".{self.dest.name}.tmp-{os.getpid()}-", dir=self.dest.parent)
+        )
+
+    def _clean_stale(self) -> None:
+        """Remove temporary folders left by killed runs (their owner process is gone)."""
+        for p in self.dest.parent.glob(f".{self.dest.name}.tmp-*-*"):
+            try:
+                pid = int(p.name.split(".tmp-", 1)[1].split("-", 1)[0])
+            except (IndexError, ValueError):
+                continue
+            if pid == os.getpid() or not _pid_alive(pid):
+                shutil.rmtree(p, ignore_errors=True)
 
     def path(self, name: str) -> Path:
         return self.tmp / name
 
     def commit(self) -> Path:
         if self.dest.exists():
-            old = self.dest.with_name(f".{self.dest.name}.old-{os.getpid()}")
+            old = self.dest.with_name(f".{self.dest.name}.tmp-{os.getpid()}-old")
             os.replace(self.dest, old)
             os.replace(self.tmp, self.dest)
             shutil.rmtree(old, ignore_errors=True)
@@ -122,12 +145,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         result = cfg.simulate(progress=not args.quiet and sys.stderr.isatty())
         wall = time.perf_counter() - t0
-        result.to_netcdf(out.path("response.nc"))
+        result.to_netcdf(
+            out.path("response.nc"),
+            extra_attrs={"config_sha256": cfg.digest(), "config": json.dumps(cfg.to_dict())},
+        )
         summary = {
             "beamcart_version": __version__,
             "config_file": str(args.config),
             "config_sha256": cfg.digest(),
             "config": cfg.to_dict(),
+            **({"physical_units": cfg.provenance} if cfg.provenance else {}),
             "complete": result.complete,
             "wall_time_s": wall,
             **result.summary(),
@@ -135,7 +162,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         write_json(out.path("summary.json"), summary)
         if not args.no_plot:
             fig = result.plot(title=Path(args.config).stem)
-            fig.savefig(out.path("response.png"), dpi=110)
+            fig.savefig(
+                out.path("response.png"),
+                dpi=110,
+                metadata={
+                    "Software": f"beamcart {__version__}",
+                    "Description": f"config sha256 {cfg.digest()}",
+                },
+            )
             import matplotlib.pyplot as plt
 
             plt.close(fig)
@@ -144,6 +178,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out.discard()
         raise
     files = ", ".join(sorted(p.name for p in dest.iterdir()))
+    _log(
+        args,
+        f"config sha256 {cfg.digest()}; solver: {result.stats['message']}, "
+        f"{result.stats['rejected']} rejected steps, setup "
+        f"{result.stats['setup_time']:.3f} s, integration {result.stats['wall_time']:.3f} s",
+        level=2,
+    )
     _log(
         args,
         f"wrote {dest}/ ({files}) in {wall:.2f} s: {result.stats['steps']} steps, "
@@ -161,10 +202,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------ validate
 def _add_validate(p: argparse.ArgumentParser) -> None:
-    p.add_argument("config", help="TOML run config to check")
+    p.add_argument("config", help="TOML run config or sweep spec to check")
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    import tomllib
+
+    try:
+        head = tomllib.loads(Path(args.config).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        head = {}  # _load reports the problem with the right message
+    if "grid" in head or "runs" in head:  # a sweep spec: validate every run's config
+        from .config import ConfigError
+        from .sweep import load_sweep
+
+        try:
+            sweep = load_sweep(args.config)
+        except ConfigError as exc:
+            raise UsageError(str(exc)) from None
+        _log(
+            args,
+            f"{args.config}: ok, sweep of {len(sweep.runs)} runs (sha256 {sweep.digest()[:12]})",
+        )
+        return EXIT_OK
     cfg = _load(args.config)
     _log(args, f"{args.config}: ok (t_end = {cfg.t_end:g}, sha256 {cfg.digest()[:12]})")
     return EXIT_OK

@@ -4,10 +4,19 @@ A run config has the sections ``[system]``, ``[motion]``, ``[initial]``, ``[cont
 ``[solver]``; every key is optional except where a section needs one (``motion.kind`` chooses
 the profile, ``controller.kind`` the controller). See ``examples/*.toml``. Unknown sections or
 keys are errors (a typo must not silently fall back to a default).
+
+**Physical units.** A ``[physical]`` section (the fields of :class:`beamcart.Physical` plus
+``n_modes`` and ``formulation``) replaces ``[system]``; the whole file is then in SI: lengths
+(positions s, s0, s1, the table's s, initial tip, p, q) in metres, times (t1, t2, t3, T, the
+table's t, t_end, sample_dt, max_step, grid_dt) in seconds, position gains kp, kq in N/m and
+velocity gains kdp, kdq in N s/m. They are converted with eq. (2.1): ``t / tau``, ``x / l``,
+``K tau^2 / m_cart`` and ``c tau / m_cart``. Results stay nondimensional; ``summary.json``
+records the scales.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -80,6 +89,8 @@ class RunConfig:
     initial: Initial = field(default_factory=Initial)
     controller: Any = field(default_factory=ConstantGains)
     solver: Solver = field(default_factory=Solver)
+    #: for configs given in SI units: the physical inputs and the scales (not part of the hash)
+    provenance: dict[str, Any] | None = field(default=None, compare=False)
 
     @property
     def t_end(self) -> float:
@@ -168,14 +179,98 @@ def _build(where: str, make: Any) -> Any:
         raise ConfigError(f"[{where}] {exc}") from None
 
 
+_PHYSICAL_KEYS = (
+    "length",
+    "area",
+    "density",
+    "inertia",
+    "modulus",
+    "mass",
+    "k_p",
+    "k_q",
+    "p_e",
+    "q_e",
+    "n_modes",
+    "formulation",
+)
+_TIME_KEYS = {
+    "motion": ("t1", "t2", "t3", "T", "t"),
+    "solver": ("t_end", "sample_dt", "max_step"),
+    "controller": ("grid_dt",),
+}
+_LENGTH_KEYS = {"motion": ("s0", "s1", "s"), "initial": ("tip", "p", "q")}
+
+
+def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Convert an SI config (with ``[physical]``) to the nondimensional form, eq. (2.1).
+
+    Returns ``(config, provenance)`` where provenance holds the physical inputs and the scales.
+    """
+    from .params import Physical
+
+    phys_d = _check_keys("physical", data["physical"], _PHYSICAL_KEYS)
+    if "system" in data:
+        raise ConfigError("give either [system] (nondimensional) or [physical] (SI), not both")
+    extra = {k: phys_d.pop(k) for k in ("n_modes", "formulation") if k in phys_d}
+    phys = _build("physical", lambda: Physical(**phys_d))
+    sc = phys.scales()
+    system = _build("physical", lambda: phys.to_system(**extra)).to_dict()
+    out: dict[str, Any] = {"system": system}
+
+    def conv(section: str, key: str, v: Any, f: float) -> Any:
+        if isinstance(v, bool) or not isinstance(v, int | float | list):
+            raise ConfigError(f"[{section}] {key} must be a number (SI units with [physical])")
+        if isinstance(v, list):
+            if not all(isinstance(x, int | float) and not isinstance(x, bool) for x in v):
+                raise ConfigError(f"[{section}] {key} must be a list of numbers")
+            return [x * f for x in v]
+        return v * f
+
+    for section in ("motion", "initial", "controller", "solver"):
+        if section not in data:
+            continue
+        if not isinstance(data[section], dict):
+            raise ConfigError(f"[{section}] must be a table of key = value pairs")
+        sec = dict(data[section])
+        for key in _TIME_KEYS.get(section, ()):
+            if key in sec:
+                sec[key] = conv(section, key, sec[key], 1.0 / sc.time)
+        for key in _LENGTH_KEYS.get(section, ()):
+            if key in sec:
+                sec[key] = conv(section, key, sec[key], 1.0 / sc.length)
+        if section == "controller":
+            for key in ("kp", "kq"):
+                if key in sec:
+                    sec[key] = conv(section, key, sec[key], sc.time**2 / phys.mass)
+            for key in ("kdp", "kdq"):
+                if key in sec:
+                    sec[key] = conv(section, key, sec[key], sc.time / phys.mass)
+        out[section] = sec
+    prov = {
+        "physical": dict(data["physical"]),
+        "scales": {"length_m": sc.length, "time_s": sc.time, "mass_kg": sc.mass},
+    }
+    return out, prov
+
+
 def parse_config(data: dict[str, Any]) -> RunConfig:
     """Validate a config mapping (as read from TOML) and build the objects."""
     if not isinstance(data, dict):
         raise ConfigError("a config must be a table")
+    if "physical" in data:
+        converted, prov = physical_to_nondimensional(data)
+        cfg = parse_config(
+            {
+                **converted,
+                **{k: v for k, v in data.items() if k not in converted and k != "physical"},
+            }
+        )
+        return dataclasses.replace(cfg, provenance=prov)
     unknown = sorted(set(data) - {"system", "motion", "initial", "controller", "solver"})
     if unknown:
         raise ConfigError(
-            f"unknown section [{unknown[0]}] (allowed: system, motion, initial, controller, solver)"
+            f"unknown section [{unknown[0]}] (allowed: system or physical, motion, initial, "
+            "controller, solver)"
         )
     sys_d = _check_keys("system", data.get("system", {}), _SECTIONS["system"])
     system = _build("system", lambda: System(**sys_d))

@@ -206,6 +206,8 @@ RUN_DONE = 1
 RUN_STEP_TOO_SMALL = -1
 RUN_NONFINITE = -2
 RUN_SINGULAR = -3
+RUN_DIVERGED = -4
+RUN_MAX_STEPS = -5
 
 METHOD_IDS = {"DOP853": 0, "RKF45": 1}
 
@@ -300,6 +302,9 @@ def _rk_run(
     fnew,
     scale,
     Fw,
+    h_floor,
+    y_limit,
+    max_steps,
 ):
     """Advance the solution from ``state[0]`` with step ``state[1]`` (0 = choose one).
 
@@ -307,6 +312,9 @@ def _rk_run(
     ``t_bound`` (``RUN_DONE``) or on failure (negative codes). Samples at the times ``t_out``
     are written into ``y_out`` as they are passed; ``counters = [next sample, steps, rhs
     evaluations, rejected steps]``. ``y``, ``f`` and ``state`` hold the solution to resume from.
+
+    Guards beyond SciPy's: the step may not fall below ``h_floor`` (besides 10 ulp of t), a state
+    component above ``y_limit`` stops the run as diverged, and so do ``max_steps`` steps.
     """
     par, k, mb, mc, gb, gc = args
     wM, wf, wph, wev, wgv = work
@@ -324,7 +332,11 @@ def _rk_run(
             state[0] = t
             state[1] = h_abs
             return RUN_DONE
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        min_step = max(10.0 * abs(np.nextafter(t, np.inf) - t), h_floor)
+        if counters[1] >= max_steps:
+            state[0] = t
+            state[1] = h_abs
+            return RUN_MAX_STEPS
         h_abs = min(h_abs, max_step)
         h_abs = max(h_abs, min_step)
         accepted = False
@@ -465,10 +477,17 @@ def _rk_run(
                 i_out += 1
             counters[0] = i_out
         t = t_new
+        big = False
         for i in range(n):
             y[i] = ynew[i]
             f[i] = fnew[i]
+            if abs(ynew[i]) > y_limit:
+                big = True
         counters[1] += 1
+        if big:
+            state[0] = t
+            state[1] = h_abs
+            return RUN_DIVERGED
         if t >= t_pause and t < t_bound:
             state[0] = t
             state[1] = h_abs

@@ -207,7 +207,17 @@ def _case_caption(case: Case, kind: str) -> str:
 def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
     import matplotlib.pyplot as plt
 
-    fig.savefig(out / f"{name}.png", dpi=100)
+    from . import __version__
+
+    fig.savefig(
+        out / f"{name}.png",
+        dpi=100,
+        metadata={
+            "Software": f"beamcart {__version__}",
+            "Description": f"thesis reproduction figure {name}; rerun: beamcart "
+            "reproduce (see summary.json)",
+        },
+    )
     plt.close(fig)
     written.append(name)
 

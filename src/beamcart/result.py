@@ -246,8 +246,27 @@ class Result:
             "initial": json.dumps(self.initial.to_dict()),
             "controller": json.dumps(self.controller),
             "solver": json.dumps(self.stats),
+            "complete": int(self.complete),
+            "inputs_sha256": self.inputs_digest(),
             **{f"system_{k}": v for k, v in self.system.to_dict().items()},
         }
+
+    def inputs_digest(self) -> str:
+        """SHA-256 of the inputs (system, motion, initial values, controller, solver settings)."""
+        import hashlib
+
+        keys = ("method", "backend", "rtol", "atol", "sample_dt", "t_end")
+        blob = json.dumps(
+            {
+                "system": self.system.to_dict(),
+                "motion": self.motion.to_dict(),
+                "initial": self.initial.to_dict(),
+                "controller": self.controller,
+                "solver": {k: self.stats.get(k) for k in keys},
+            },
+            sort_keys=True,
+        )
+        return hashlib.sha256(blob.encode()).hexdigest()
 
     def to_xarray(self) -> xr.Dataset:
         """All signals as an :class:`xarray.Dataset` on coordinate ``t`` (and ``mode``)."""
@@ -284,9 +303,13 @@ class Result:
             attrs=self.attrs(),
         )
 
-    def to_netcdf(self, path: str | Path) -> Path:
-        """Write :meth:`to_xarray` to NetCDF (h5netcdf engine), atomically."""
+    def to_netcdf(self, path: str | Path, extra_attrs: dict[str, Any] | None = None) -> Path:
+        """Write :meth:`to_xarray` to NetCDF (h5netcdf engine), atomically.
+
+        ``extra_attrs`` are added to the global attributes (e.g. the config hash).
+        """
         ds = self.to_xarray()
+        ds.attrs.update(extra_attrs or {})
         return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
 
     def plot(self, **kwargs: Any) -> Figure:

@@ -21,7 +21,9 @@ from .control import ConstantGains, Controller
 from .integrate import (
     METHOD_IDS,
     METHODS,
+    RUN_DIVERGED,
     RUN_DONE,
+    RUN_MAX_STEPS,
     RUN_NONFINITE,
     RUN_PAUSED,
     RUN_SINGULAR,
@@ -39,6 +41,12 @@ __all__ = ["BACKENDS", "simulate"]
 
 BACKENDS = ("fast", "scipy")
 MAX_SAMPLES = 20_000_000
+#: a state component beyond this (1000 beam lengths, or rates to match) means divergence
+Y_LIMIT = 1e3
+#: smallest step allowed, relative to t_end (SciPy's own floor is 10 ulp of t)
+H_FLOOR_REL = 1e-13
+#: default step budget of one run
+MAX_STEPS = 10_000_000
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
@@ -122,6 +130,21 @@ class _Progress:
             self.bar.close()
 
 
+def _diverged(t: float) -> str:
+    return (
+        f"state diverged at t = {t:.6g} (a coordinate exceeded {Y_LIMIT:g}; unstable gains "
+        "or a negative effective damping?)"
+    )
+
+
+def _collapsed(t: float, h: float) -> str:
+    return f"step size collapsed to {h:.3g} at t = {t:.6g} (the solution is not smooth there)"
+
+
+def _too_many(t: float, n: int) -> str:
+    return f"stopped after {n} steps at t = {t:.6g} (max_steps; raise it or loosen rtol)"
+
+
 def _run_scipy(
     kernel: Kernel,
     y0: np.ndarray,
@@ -131,6 +154,7 @@ def _run_scipy(
     atol: float,
     max_step: float,
     progress: _Progress,
+    max_steps: int = MAX_STEPS,
 ) -> tuple[int, dict[str, Any], str]:
     """Step SciPy's solver; returns (samples filled, counters, failure message or '')."""
     cls = scipy_method(method)
@@ -166,6 +190,15 @@ def _run_scipy(
         if not np.all(np.isfinite(solver.y)):
             message = f"non-finite state at t = {solver.t:.6g}"
             break
+        if np.max(np.abs(solver.y)) > Y_LIMIT:
+            message = _diverged(solver.t)
+            break
+        if solver.step_size is not None and solver.step_size < H_FLOOR_REL * t_end:
+            message = _collapsed(solver.t, solver.step_size)
+            break
+        if steps >= max_steps:
+            message = _too_many(solver.t, max_steps)
+            break
         j = filled
         while j < t_out.size and t_out[j] <= solver.t:
             j += 1
@@ -187,6 +220,7 @@ def _run_fast(
     atol: float,
     max_step: float,
     progress: _Progress,
+    max_steps: int = MAX_STEPS,
 ) -> tuple[int, dict[str, Any], str]:
     A, B, C, E, E3, E5, D = tableau_arrays(method)
     n = y0.size
@@ -236,6 +270,9 @@ def _run_fast(
                 fnew,
                 scale,
                 Fw,
+                H_FLOOR_REL * t_end,
+                Y_LIMIT,
+                max_steps,
             )
             progress.update(state[0])
     except KeyboardInterrupt:
@@ -243,7 +280,11 @@ def _run_fast(
     if message:
         pass
     elif code == RUN_STEP_TOO_SMALL:
-        message = f"step size collapsed below the minimum at t = {state[0]:.6g}"
+        message = _collapsed(state[0], state[1])
+    elif code == RUN_DIVERGED:
+        message = _diverged(state[0])
+    elif code == RUN_MAX_STEPS:
+        message = _too_many(state[0], max_steps)
     elif code == RUN_NONFINITE:
         message = f"non-finite state (NaN/Inf) at t = {state[0]:.6g}"
     elif code == RUN_SINGULAR:
@@ -279,6 +320,7 @@ def simulate(
     backend: str = "fast",
     max_step: float = math.inf,
     progress: bool = False,
+    max_steps: int = MAX_STEPS,
 ) -> Result:
     """Integrate the equations of motion (eqs. 3.7-3.9) for a prescribed cart motion.
 
@@ -306,6 +348,9 @@ def simulate(
         Largest step allowed.
     progress : bool
         Show a progress bar over simulated time.
+    max_steps : int
+        Step budget; the run stops (incomplete, with a message) when it is spent. Runs also stop
+        when a state component exceeds 1e3 (divergence) or the step falls below 1e-13 t_end.
 
     Returns
     -------
@@ -313,6 +358,8 @@ def simulate(
         With ``stats["complete"]`` False (and a message) if the run stopped early; the samples
         up to that time are kept. Ctrl-C stops the run the same way.
     """
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(f"max_steps = {max_steps!r} must be a positive integer")
     initial = Initial() if initial is None else initial
     ctl: Controller = ConstantGains() if controller is None else controller
     if t_end is None:
@@ -330,7 +377,7 @@ def simulate(
     setup = wall0 - setup0
     run = _run_fast if backend == "fast" else _run_scipy
     try:
-        filled, out, message = run(kernel, y0, t_out, method, rtol, atol, max_step, bar)
+        filled, out, message = run(kernel, y0, t_out, method, rtol, atol, max_step, bar, max_steps)
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
