@@ -298,3 +298,24 @@ def test_energy_change_equals_work_of_drive_and_control(formulation_gains):
     E, W = _integrate_with_work(kern, y0, 25.0)
     assert np.max(np.abs(E - E[0])) > 1e-4  # the energy really changes
     assert_allclose(E - E[0], W, atol=1e-9 * E[0])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [12, 16])
+def test_energy_conserved_with_many_modes(n):
+    # slow: mode 16 has frequency k^2 ~ 2400, so the steps are short. Small amplitude keeps the
+    # state inside the well-posed region m th^2 |phi|^2 < 1 (docs/model.md), |phi(0.5)|^2 < 4 n.
+    from beamcart import Initial, simulate
+
+    sysm = System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=n)
+    r = simulate(
+        sysm,
+        Stationary(0.5),
+        Initial(tip=0.01, p=0.002, q=0.005),
+        t_end=100,
+        rtol=1e-12,
+        atol=1e-15,
+        sample_dt=0.05,
+    )
+    assert r.complete
+    assert np.max(np.abs(r.energy - r.energy[0])) / r.energy[0] < 1e-8

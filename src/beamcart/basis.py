@@ -54,18 +54,34 @@ def cantilever_roots(n: int) -> np.ndarray:
     return np.asarray(roots)
 
 
-@njit(cache=True, fastmath=False)
-def _mode_at(k: float, x: float) -> tuple[float, float, float]:
-    """phi, phi', phi'' of the clamped-free mode with wavenumber ``k`` at ``x`` in [0, 1]."""
-    y = k * x
+@njit(cache=True)
+def _mode_consts(k: float) -> tuple[float, float, float, float]:
+    """Per-mode constants of the stable form, ``(ek, sigma, a, den)`` (see :func:`_mode_eval`).
+
+    ``ek = e^{-k}``, ``den = 2 e^{-k} (sin k + sinh k)``, ``sigma`` as in eq. (2.33) and
+    ``a = (1 - sigma)(sin k + sinh k)``, all formed without overflow.
+    """
     ek = math.exp(-k)
     sk = math.sin(k)
     ck = math.cos(k)
     den = 1.0 - ek * ek + 2.0 * sk * ek  # (sin k + sinh k) * 2 e^{-k}
     sigma = (1.0 + ek * ek + 2.0 * ck * ek) / den
     a = sk - ck - ek  # (1 - sigma) (sin k + sinh k)
+    return ek, sigma, a, den
+
+
+@njit(cache=True)
+def _mode_eval(
+    k: float, ek: float, sigma: float, a: float, den: float, x: float
+) -> tuple[float, float, float]:
+    """phi, phi', phi'' at ``x`` from the constants of :func:`_mode_consts`.
+
+    Three transcendental calls: ``e^{-y}``, ``sin y``, ``cos y`` (``e^{y-k} = e^{-k} / e^{-y}``,
+    a ratio of two normal numbers for every k of a 16-mode basis, so nothing overflows).
+    """
+    y = k * x
     ey = math.exp(-y)
-    eyk = math.exp(y - k)
+    eyk = ek / ey
     eymk = ey * ek  # e^{-y-k}
     rs = (eyk - eymk) / den  # sinh y / (sin k + sinh k)
     rc = (eyk + eymk) / den  # cosh y / (sin k + sinh k)
@@ -75,6 +91,13 @@ def _mode_at(k: float, x: float) -> tuple[float, float, float]:
     dphi = k * (-ey + a * rc + sy + sigma * cy)
     ddphi = k * k * (ey + a * rs + cy - sigma * sy)
     return phi, dphi, ddphi
+
+
+@njit(cache=True)
+def _mode_at(k: float, x: float) -> tuple[float, float, float]:
+    """phi, phi', phi'' of the clamped-free mode with wavenumber ``k`` at ``x`` in [0, 1]."""
+    ek, sigma, a, den = _mode_consts(k)
+    return _mode_eval(k, ek, sigma, a, den, x)
 
 
 @njit(cache=True)

@@ -44,13 +44,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .basis import _mode_at, cantilever
+from .basis import _mode_at, _mode_consts, _mode_eval, cantilever
 from .motion import Motion, _pp_eval
 from .params import System
 
 __all__ = ["Kernel", "make_kernel"]
 
-# layout of the float parameter vector handed to the compiled kernels
+# layout of the float parameter vector handed to the compiled kernels: 8 scalars, then the
+# constants (e^{-k}, sigma, a, den) of each mode (basis._mode_consts), 4 per mode
 P_M, P_WP2, P_WQ2, P_PE, P_QE, P_LAGR, P_KDP, P_KDQ = range(8)
 N_PAR = 8
 
@@ -92,7 +93,7 @@ def _cholesky_solve(a: np.ndarray, b: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _frame(t, y, k, mb, mc, gb, gc, ph, ev, gv):
+def _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv):
     """Fill mode values at s(t) (``ph``), motion (``ev``) and gains (``gv``) at time ``t``.
 
     Returns the scalars ``(s', s'', K_p, K_q, th, vt, a1, c2)``.
@@ -102,7 +103,8 @@ def _frame(t, y, k, mb, mc, gb, gc, ph, ev, gv):
     _pp_eval(gb, gc, t, gv)
     s = ev[0, 0]
     for i in range(n):
-        f0, f1, f2 = _mode_at(k[i], s)
+        c = N_PAR + 4 * i
+        f0, f1, f2 = _mode_eval(k[i], par[c], par[c + 1], par[c + 2], par[c + 3], s)
         ph[0, i] = f0
         ph[1, i] = f1
         ph[2, i] = f2
@@ -125,7 +127,7 @@ def _accel(t, y, par, k, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
     """Accelerations ``x''`` into ``f``; returns a status code (0 = ok)."""
     n = k.size
     m = par[P_M]
-    sd, sdd, kp, kq, th, vt, a1, c2 = _frame(t, y, k, mb, mc, gb, gc, ph, ev, gv)
+    sd, sdd, kp, kq, th, vt, a1, c2 = _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv)
     p = y[0]
     q = y[1]
     pd = y[n + 2]
@@ -170,7 +172,7 @@ def _energy_parts(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
     """Energy split ``out = (beam, p, q, coupling)``; their sum is E (module docstring)."""
     n = k.size
     m = par[P_M]
-    _sd, _sdd, _kp, _kq, th, vt, _a1, _c2 = _frame(t, y, k, mb, mc, gb, gc, ph, ev, gv)
+    _sd, _sdd, _kp, _kq, th, vt, _a1, _c2 = _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv)
     eb = 0.0
     for i in range(n):
         ki2 = k[i] * k[i]
@@ -191,7 +193,7 @@ def _power(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
     """Power into E: ``out = (P_drive, P_control)`` (module docstring)."""
     n = k.size
     m = par[P_M]
-    sd, sdd, kp, kq, th, vt, a1, c2 = _frame(t, y, k, mb, mc, gb, gc, ph, ev, gv)
+    sd, sdd, kp, kq, th, vt, a1, c2 = _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv)
     pd = y[n + 2]
     qd = y[n + 3]
     dtm_ds = m * ((sd + pd) * (a1 * th + vt * c2) + a1 * qd + vt * a1)
@@ -308,6 +310,7 @@ class Kernel:
         _, _, _, _, th, _, _, _ = _frame(
             float(t),
             y,
+            self.par,
             self.k,
             self.mb,
             self.mc,
@@ -346,7 +349,9 @@ def make_kernel(
     in the layout of :mod:`beamcart.motion`; ``kdp``, ``kdq`` are the velocity gains.
     """
     basis = cantilever(system.n_modes)
-    par = np.zeros(N_PAR)
+    par = np.zeros(N_PAR + 4 * basis.n)
+    for i, ki in enumerate(basis.k):
+        par[N_PAR + 4 * i : N_PAR + 4 * i + 4] = _mode_consts(float(ki))
     par[P_M] = system.m
     par[P_WP2] = system.omega_p**2
     par[P_WQ2] = system.omega_q**2
