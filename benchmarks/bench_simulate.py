@@ -76,17 +76,35 @@ def main(argv=None) -> int:
     )
     rows = {}
     sol_a, cpu, wall = _cpu(
-        lambda: solve_ivp(npm, (0, t_end), y0, method="RK45", rtol=rtol, atol=atol, t_eval=t_eval)
+        lambda: solve_ivp(
+            npm,
+            (0, t_end),
+            y0,
+            method="RK45",
+            dense_output=True,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_eval,
+        )
     )
     rows["a_scipy_rk45_numpy"] = dict(
-        steps=int(sol_a.t.size and len(sol_a.t)), nfev=sol_a.nfev, cpu=cpu, wall=wall
+        steps=len(sol_a.sol.ts) - 1, nfev=sol_a.nfev, cpu=cpu, wall=wall
     )
     sol_b, cpu, wall = _cpu(
         lambda: solve_ivp(
-            kern.rhs, (0, t_end), y0, method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval
+            kern.rhs,
+            (0, t_end),
+            y0,
+            method="DOP853",
+            dense_output=True,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_eval,
         )
     )
-    rows["b_scipy_dop853_compiled_rhs"] = dict(nfev=sol_b.nfev, cpu=cpu, wall=wall)
+    rows["b_scipy_dop853_compiled_rhs"] = dict(
+        steps=len(sol_b.sol.ts) - 1, nfev=sol_b.nfev, cpu=cpu, wall=wall
+    )
     from beamcart import tuning
 
     tuning._TARGET_CACHE.clear()  # (c) pays for its own gain schedule, as a single run would
@@ -113,6 +131,7 @@ def main(argv=None) -> int:
     )
     st2 = res_c2.stats
     rows["c_fast_cached_schedule"] = dict(
+        steps=st2["steps"],
         nfev=st2["rhs_evals"],
         cpu=cpu2,
         wall=wall2,
@@ -172,10 +191,11 @@ def main(argv=None) -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"{out['case']}; t_end = {t_end:g}, rtol = {rtol:g}, atol = {atol:g}")
-    print(f"{'run':32s} {'nfev':>9s} {'CPU s':>9s} {'us/RHS':>8s} {'x vs (a)':>9s}")
+    print(f"{'run':32s} {'steps':>7s} {'nfev':>9s} {'CPU s':>9s} {'us/RHS':>8s} {'x vs (a)':>9s}")
     for name, r in rows.items():
         print(
-            f"{name:32s} {r['nfev']:9d} {r['cpu']:9.3f} {r['us_per_rhs']:8.2f} "
+            f"{name:32s} {r.get('steps', 0):7d} {r['nfev']:9d} {r['cpu']:9.3f} "
+            f"{r['us_per_rhs']:8.2f} "
             f"{r['speedup_vs_a']:9.1f}"
         )
     c = rows["c_fast"]

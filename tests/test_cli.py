@@ -135,3 +135,54 @@ def test_physical_and_system_together_is_an_error(tmp_path, capsys):
     cfg = _write(tmp_path, "[physical]\nlength = 1.0\n[system]\nm = 1.0\n")
     assert main(["validate", str(cfg)]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+def test_tune_command_json_and_text(capsys):
+    from beamcart import System
+    from beamcart.tuning import tune
+
+    assert main(["tune", "--m", "0.1", "--s", "0.9", "--sdot", "0.00333", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    ref = tune(System(m=0.1), 0.9, 0.00333)
+    assert d["omega_q"] == pytest.approx(ref.omega_q, rel=1e-12)
+    assert d["omega_p"] == pytest.approx(2 * d["omega3"], rel=1e-12)
+    assert main(["tune", "--m", "0.1", "--s", "0.9", "--model", "n_mode"]) == 0
+    assert "omega_q*" in capsys.readouterr().out
+    assert main(["tune", "--m", "0.1"]) == 2  # neither --s nor --profile
+    assert main(["tune", "--m", "0.1", "--s", "1.5"]) == 2
+
+
+def test_tune_profile_writes_curve(tmp_path):
+    out = tmp_path / "t"
+    assert (
+        main(["tune", "--m", "1", "--profile", "trapezoid", "--dt", "20", "--out", str(out), "-q"])
+        == 0
+    )
+    assert sorted(p.name for p in out.iterdir()) == ["tuning.csv", "tuning.nc", "tuning.png"]
+    rows = (out / "tuning.csv").read_text().splitlines()
+    assert rows[0].startswith("t,s,") and len(rows) == 1 + 21
+
+
+def test_frequencies_command(capsys):
+    assert (
+        main(
+            [
+                "frequencies",
+                "--m",
+                "1",
+                "--s",
+                "0.5",
+                "--omega-q",
+                "2.4",
+                "--omega-p",
+                "4.2",
+                "--n-modes",
+                "8",
+                "--json",
+            ]
+        )
+        == 0
+    )
+    d = json.loads(capsys.readouterr().out)
+    assert len(d["omega"]) == 10 and d["omega1"] == pytest.approx(4.2)
+    assert main(["frequencies", "--m", "1", "--s", "0.5", "--omega-q", "-2"]) == 2
