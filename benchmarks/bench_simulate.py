@@ -107,38 +107,28 @@ def main(argv=None) -> int:
     )
     from beamcart import tuning
 
+    def run_fast():
+        res, cpu, wall = _cpu(
+            lambda: bc.simulate(
+                system, motion, initial, t_end, ctl, rtol=rtol, atol=atol, sample_dt=0.01
+            )
+        )
+        st = res.stats
+        row = dict(
+            steps=st["steps"],
+            nfev=st["rhs_evals"],
+            cpu=cpu,
+            wall=wall,
+            setup_s=st["setup_time"],
+            integrate_s=st["wall_time"],
+            diagnostics_s=st["diagnostics_time"],
+        )
+        return res, row
+
     tuning._TARGET_CACHE.clear()  # (c) pays for its own gain schedule, as a single run would
-    res_c, cpu, wall = _cpu(
-        lambda: bc.simulate(
-            system, motion, initial, t_end, ctl, rtol=rtol, atol=atol, sample_dt=0.01
-        )
-    )
-    st = res_c.stats
-    rows["c_fast"] = dict(
-        steps=st["steps"],
-        nfev=st["rhs_evals"],
-        cpu=cpu,
-        wall=wall,
-        setup_s=st["setup_time"],
-        integrate_s=st["wall_time"],
-        diagnostics_s=st["diagnostics_time"],
-    )
+    res_c, rows["c_fast"] = run_fast()
     # the same again: the gain schedule's tuning targets now come from the cache
-    res_c2, cpu2, wall2 = _cpu(
-        lambda: bc.simulate(
-            system, motion, initial, t_end, ctl, rtol=rtol, atol=atol, sample_dt=0.01
-        )
-    )
-    st2 = res_c2.stats
-    rows["c_fast_cached_schedule"] = dict(
-        steps=st2["steps"],
-        nfev=st2["rhs_evals"],
-        cpu=cpu2,
-        wall=wall2,
-        setup_s=st2["setup_time"],
-        integrate_s=st2["wall_time"],
-        diagnostics_s=st2["diagnostics_time"],
-    )
+    _, rows["c_fast_cached_schedule"] = run_fast()
     # compiled RHS alone, no integrator: cost per call in a tight compiled loop
     from beamcart.model import _rhs_into
 
