@@ -86,13 +86,12 @@ def linear_matrices(
     return M, C, K
 
 
-def quartic_coefficients(
-    system: System, s: float, sdot: float = 0.0, sddot: float = 0.0
-) -> np.ndarray:
-    """Coefficients (highest power first) of the one-mode quartic in Omega (eq. 3.6, fixed)."""
-    s, sd, sdd = _check_state(s, sdot, sddot)
+def _quartic_terms(
+    system: System, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """``c1, c2, c3, c4, c5, w1^2`` of the one-mode model (3.3), for arrays of cart states."""
     b = cantilever(1)
-    f0, f1, f2 = (float(b.eval(s, d)[0]) for d in range(3))
+    f0, f1, f2 = (b.eval(s, d)[..., 0] for d in range(3))
     m = system.m
     lagr = 1.0 if system.formulation == "lagrangian" else 0.0
     den = 1.0 + m * f0**2
@@ -102,11 +101,60 @@ def quartic_coefficients(
     c4 = 2.0 * m * sd * f0 * f1 / den
     c5 = lagr * m * sd * f1 / den
     w1 = (m * sdd * f0 * f1 + m * sd**2 * f0 * f2 + lagr * m * sd**2 * f1**2 + b.k[0] ** 4) / den
-    wq = system.omega_q**2
-    return np.array(
-        [1.0 - c1 * c3, 1j * (c1 * c5 + c2 * c3 - c4), c2 * c5 - w1 - wq, 1j * c4 * wq, w1 * wq],
-        dtype=complex,
+    return c1, c2, c3, c4, c5, w1
+
+
+def _quartic_from_terms(terms: tuple[np.ndarray, ...], wq: np.ndarray) -> np.ndarray:
+    """Quartic coefficients ``(..., 5)`` (highest power first) for spring frequencies ``wq``."""
+    c1, c2, c3, c4, c5, w1 = terms
+    wq2 = np.asarray(wq, dtype=float) ** 2
+    return np.stack(
+        [
+            (1.0 - c1 * c3) + 0j,
+            1j * (c1 * c5 + c2 * c3 - c4),
+            (c2 * c5 - w1 - wq2) + 0j,
+            1j * c4 * wq2,
+            (w1 * wq2) + 0j,
+        ],
+        axis=-1,
     )
+
+
+def quartic_coefficients(
+    system: System, s: float, sdot: float = 0.0, sddot: float = 0.0
+) -> np.ndarray:
+    """Coefficients (highest power first) of the one-mode quartic in Omega (eq. 3.6, fixed)."""
+    s, sd, sdd = _check_state(s, sdot, sddot)
+    terms = _quartic_terms(system, np.array([s]), np.array([sd]), np.array([sdd]))
+    return _quartic_from_terms(terms, np.array([system.omega_q]))[0]
+
+
+def _pair_and_slope(
+    coeffs: np.ndarray, wq: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched: the two roots with largest real part ``(W2, W3)`` and ``d(W2 - W3)/d omega_q``.
+
+    Roots from the eigenvalues of the stacked companion matrices; the slope by implicit
+    differentiation of ``P(W; omega_q) = 0``: ``dW/d omega_q = -(dP/d omega_q) / (dP/dW)``, where
+    only the ``omega_q^2`` terms of P depend on omega_q. Exact to rounding.
+    """
+    n = coeffs.shape[0]
+    a = coeffs
+    comp = np.zeros((n, 4, 4), dtype=complex)
+    comp[:, 0, :] = -a[:, 1:] / a[:, :1]
+    comp[:, 1, 0] = comp[:, 2, 1] = comp[:, 3, 2] = 1.0
+    raw = np.linalg.eigvals(comp)
+    r = np.take_along_axis(raw, np.argsort(-raw.real, axis=1), axis=1)
+    W2, W3 = r[:, 0], r[:, 1]
+    wq = np.asarray(wq, dtype=float)
+    c4i = a[:, 3] / wq**2  # i c4
+    w1 = a[:, 4] / wq**2
+
+    def slope(W: np.ndarray) -> np.ndarray:
+        dP_dW = 4 * a[:, 0] * W**3 + 3 * a[:, 1] * W**2 + 2 * a[:, 2] * W + a[:, 3]
+        return -(2.0 * wq * (-(W**2) + c4i * W + w1)) / dP_dW
+
+    return W2, W3, (slope(W2) - slope(W3)).real
 
 
 @dataclass(frozen=True)
@@ -267,28 +315,11 @@ def sigma_and_slope(
     """
     wq = system.omega_q
     if model == "one_mode":
-        coeffs = quartic_coefficients(system, s, sd, sdd)
-        roots = np.roots(coeffs)
-        pos = roots[roots.real > 0]
-        pos = pos[np.argsort(pos.real)[::-1]]
-        if pos.size < 2:
+        coeffs = quartic_coefficients(system, s, sd, sdd)[None, :]
+        W2, W3, g = _pair_and_slope(coeffs, np.array([wq]))
+        if not (W3[0].real > 0):
             return np.nan, np.nan, np.nan, np.nan
-        # P(W; wq): dW/dwq = -(dP/dwq) / (dP/dW); only the wq^2 terms depend on wq
-        c4i = coeffs[3] / (wq**2)  # i c4
-        w1 = coeffs[4] / (wq**2)
-        dP = np.poly1d(coeffs).deriv()
-
-        def slope(W: complex) -> complex:
-            dP_dwq2 = -(W**2) + c4i * W + w1
-            return -(dP_dwq2 * 2.0 * wq) / dP(W)
-
-        W2, W3 = pos[0], pos[1]
-        return (
-            float(W2.real - W3.real),
-            float((slope(W2) - slope(W3)).real),
-            float(W2.real),
-            float(W3.real),
-        )
+        return (float(W2[0].real - W3[0].real), float(g[0]), float(W2[0].real), float(W3[0].real))
     lam, share, w, v, M = _n_mode(system, s, sd, sdd, 0.0, 0.0, with_vectors=True)
     _, a, b = _pick(lam, share)
     nx = M.shape[0]

@@ -25,7 +25,14 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from .basis import cantilever
-from .linear import MODELS, frequencies, sigma_and_slope
+from .linear import (
+    MODELS,
+    _pair_and_slope,
+    _quartic_from_terms,
+    _quartic_terms,
+    frequencies,
+    sigma_and_slope,
+)
 from .motion import Motion
 from .params import System, _check_real
 
@@ -72,6 +79,64 @@ def _slope(system: System, wq: float, s: float, sd: float, sdd: float, model: st
     return sigma_and_slope(dataclasses.replace(system, omega_q=wq), s, sd, sdd, model)[1]
 
 
+def _tune_one_mode(
+    system: System, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched one-mode tuning: ``omega_q*``, Omega_2, Omega_3 for arrays of cart states.
+
+    A bracketing root finder (Illinois with safeguarding bisections) on the exact slope of sigma
+    (:func:`beamcart.linear._pair_and_slope`), all states at once, bracketed around the rest-state
+    optimum ``w_1 / sqrt(1 + m phi_1^2)``, until every bracket is below 1e-15 relative. States
+    without coupling (``m phi_1^2 < 1e-14``, the cart at the clamp) get ``omega_q* = w_1``.
+    """
+    terms = _quartic_terms(system, s, sd, sdd)
+    phi1 = terms[0]
+    k14 = cantilever(1).k[0] ** 4
+    mu = 1.0 + system.m * phi1**2
+    w1 = np.sqrt(k14 / mu)
+    coupled = system.m * phi1**2 >= 1e-14
+
+    def g(w: np.ndarray) -> np.ndarray:
+        return _pair_and_slope(_quartic_from_terms(terms, w), w)[2]
+
+    guess = w1 / np.sqrt(mu)
+    lo, hi = 0.5 * guess, 1.5 * guess
+    g_lo, g_hi = g(lo), g(hi)
+    for _ in range(20):
+        bad = coupled & ~((g_lo < 0) & (g_hi > 0))
+        if not bad.any():
+            break
+        lo = np.where(bad, 0.7 * lo, lo)
+        hi = np.where(bad, 1.3 * hi, hi)
+        g_lo, g_hi = g(lo), g(hi)
+    else:
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"no minimum of sigma found at s = {s[i]:g} (m = {system.m:g})")
+    # Illinois (regula falsi with halving of the retained end), a bisection every 4th step as a
+    # safeguard for steep slopes (weak coupling); stops when every bracket is < 1e-15 relative
+    side = np.zeros(lo.shape, dtype=int)
+    for it in range(200):
+        width = np.abs(hi - lo)
+        if np.all(~coupled | (width <= 1e-15 * hi)):
+            break
+        if it % 4 == 3:
+            x = 0.5 * (lo + hi)
+        else:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                x = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+            x = np.where(np.isfinite(x) & (x > lo) & (x < hi), x, 0.5 * (lo + hi))
+        gx = g(x)
+        left = gx < 0  # root in (x, hi)
+        g_hi = np.where(~left & (side == 1), 0.5 * g_hi, g_hi)  # hi retained twice: halve
+        g_lo = np.where(left & (side == -1), 0.5 * g_lo, g_lo)
+        lo, g_lo = np.where(left, x, lo), np.where(left, gx, g_lo)
+        hi, g_hi = np.where(left, hi, x), np.where(left, g_hi, gx)
+        side = np.where(left, 1, -1)
+    wq = np.where(coupled, 0.5 * (lo + hi), w1)
+    W2, W3, _ = _pair_and_slope(_quartic_from_terms(terms, wq), wq)
+    return wq, W2.real, W3.real
+
+
 def tune(
     system: System, s: float, sdot: float = 0.0, sddot: float = 0.0, model: str = "one_mode"
 ) -> Tuning:
@@ -91,6 +156,19 @@ def tune(
     s = _check_real("s", s, lo=0.0, hi=1.0)
     sd = _check_real("sdot", sdot, lo=-10.0, hi=10.0)
     sdd = _check_real("sddot", sddot, lo=-100.0, hi=100.0)
+    if model == "one_mode":
+        wq1, w21, w31 = _tune_one_mode(system, np.array([s]), np.array([sd]), np.array([sdd]))
+        return Tuning(
+            s=s,
+            sdot=sd,
+            sddot=sdd,
+            m=system.m,
+            omega_q=float(wq1[0]),
+            omega_p=2.0 * float(w31[0]),
+            omega2=float(w21[0]),
+            omega3=float(w31[0]),
+            model=model,
+        )
     b = cantilever(1)
     phi1 = float(b.values(s)[0])
     w1 = math.sqrt(b.k[0] ** 4 / (1.0 + system.m * phi1**2))
@@ -200,6 +278,22 @@ def tuning_curve(
     """Tuning at each time of ``t`` along ``motion`` (Fig. 3.3 uses it vs s)."""
     t = np.asarray(t, dtype=float)
     s, sd, sdd = motion(t)
+    if model == "one_mode":
+        wq, w2, w3 = _tune_one_mode(system, np.atleast_1d(s), np.atleast_1d(sd), np.atleast_1d(sdd))
+        n = wq.size
+        return TuningCurve(
+            coord="t",
+            x=t,
+            s=np.atleast_1d(s),
+            sdot=np.atleast_1d(sd),
+            sddot=np.atleast_1d(sdd),
+            m=np.full(n, system.m),
+            omega_q=wq,
+            omega_p=2.0 * w3,
+            omega2=w2,
+            omega3=w3,
+            model=model,
+        )
     items = [
         tune(system, float(a), float(b), float(c), model)
         for a, b, c in zip(s, sd, sdd, strict=True)
