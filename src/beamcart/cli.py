@@ -417,6 +417,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         shutil.rmtree(out)
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
+    if args.executor == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise UsageError(
+                "the dask executor needs dask[distributed] (pip install "
+                "'beamcart[sweep]'); or use --executor process"
+            ) from None
     info = run_sweep(
         sweep,
         out,

@@ -232,14 +232,6 @@ def tableau_arrays(method: str) -> tuple[np.ndarray, ...]:
 
 
 @njit(cache=True)
-def _rms(v: np.ndarray) -> float:
-    s = 0.0
-    for x in v:
-        s += x * x
-    return math.sqrt(s / v.size)
-
-
-@njit(cache=True)
 def _initial_step(t0, y0, f0, t_bound, max_step, q, rtol, atol, y1, f1, args, work) -> float:
     """SciPy's ``select_initial_step`` (Hairer's heuristic), same arithmetic."""
     par, k, mb, mc, gb, gc = args

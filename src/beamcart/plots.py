@@ -119,10 +119,6 @@ def motion_plot(
     return fig
 
 
-def _signals(result: Any) -> list[tuple[str, np.ndarray]]:
-    return [("(a) p", result.p), ("(b) q", result.q), ("(c) tip v(1,t)", result.tip)]
-
-
 def psd_plot(
     spectra: Any,
     omega3: float | None = None,

@@ -29,7 +29,7 @@ import math
 import os
 import time
 import tomllib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -377,7 +377,3 @@ def run_sweep(
         "wall_time_s": time.perf_counter() - t0,
         "table": str(out / "table.nc"),
     }
-
-
-def grid_size(grid: dict[str, Iterable[Any]]) -> int:
-    return math.prod(len(list(v)) for v in grid.values())
