@@ -75,36 +75,24 @@ def main(argv=None) -> int:
         ctl.kdq,
     )
     rows = {}
-    sol_a, cpu, wall = _cpu(
-        lambda: solve_ivp(
-            npm,
-            (0, t_end),
-            y0,
-            method="RK45",
-            dense_output=True,
-            rtol=rtol,
-            atol=atol,
-            t_eval=t_eval,
+
+    def run_scipy(fun, method):
+        sol, cpu, wall = _cpu(
+            lambda: solve_ivp(
+                fun,
+                (0, t_end),
+                y0,
+                method=method,
+                dense_output=True,
+                rtol=rtol,
+                atol=atol,
+                t_eval=t_eval,
+            )
         )
-    )
-    rows["a_scipy_rk45_numpy"] = dict(
-        steps=len(sol_a.sol.ts) - 1, nfev=sol_a.nfev, cpu=cpu, wall=wall
-    )
-    sol_b, cpu, wall = _cpu(
-        lambda: solve_ivp(
-            kern.rhs,
-            (0, t_end),
-            y0,
-            method="DOP853",
-            dense_output=True,
-            rtol=rtol,
-            atol=atol,
-            t_eval=t_eval,
-        )
-    )
-    rows["b_scipy_dop853_compiled_rhs"] = dict(
-        steps=len(sol_b.sol.ts) - 1, nfev=sol_b.nfev, cpu=cpu, wall=wall
-    )
+        return sol, dict(steps=len(sol.sol.ts) - 1, nfev=sol.nfev, cpu=cpu, wall=wall)
+
+    sol_a, rows["a_scipy_rk45_numpy"] = run_scipy(npm, "RK45")
+    _, rows["b_scipy_dop853_compiled_rhs"] = run_scipy(kern.rhs, "DOP853")
     from beamcart import tuning
 
     def run_fast():

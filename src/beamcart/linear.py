@@ -274,17 +274,18 @@ def frequencies(
     """
     s, sd, sdd = _check_state(s, sdot, sddot)
     if model == "one_mode":
-        roots = np.roots(quartic_coefficients(system, s, sd, sdd))
-        pos = np.sort(roots[roots.real > 0].real)[::-1]
-        w2, w3 = (float(pos[0]), float(pos[1])) if pos.size >= 2 else (np.nan, np.nan)
         if kdq != 0.0:
             raise ValueError("kdq must be 0 for model='one_mode' (the quartic is undamped)")
-        wp = float(np.sqrt(system.omega_p**2 - kdp**2 / 4 + 0j).real)
-        omega = np.sort(np.array([wp, w2, w3]))
-        # decay rates: Im(Omega) for e^{i Omega t}; the p mode decays at kdp / 2
-        dec = np.array(
-            [kdp / 2 if w == wp else roots[np.argmin(np.abs(roots - w))].imag for w in omega]
+        # the same root finder as the tuning (one path for the quartic's roots)
+        W2, W3, _ = _pair_and_slope(
+            quartic_coefficients(system, s, sd, sdd)[None, :], np.array([system.omega_q])
         )
+        w2, w3 = (float(W2[0].real), float(W3[0].real)) if W3[0].real > 0 else (np.nan, np.nan)
+        wp = float(np.sqrt(system.omega_p**2 - kdp**2 / 4 + 0j).real)
+        # decay rates: Im(Omega) for e^{i Omega t}; the p mode decays at kdp / 2
+        by_freq = {wp: kdp / 2, w2: float(W2[0].imag), w3: float(W3[0].imag)}
+        omega = np.sort(np.array([wp, w2, w3]))
+        dec = np.array([by_freq[w] for w in omega])
         return Frequencies(
             omega=omega, decay=dec, omega1=float(wp), omega2=w2, omega3=w3, model=model
         )

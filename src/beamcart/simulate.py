@@ -211,6 +211,27 @@ def _run_scipy(
     return filled, {"y": y_out, **counters}, message
 
 
+def _failure_message(code: int, state: np.ndarray, max_steps: int) -> str:
+    """Message for a compiled-loop result code ('' when the run completed)."""
+    message = ""
+    if code == RUN_STEP_TOO_SMALL:
+        message = _collapsed(state[0], state[1])
+    elif code == RUN_DIVERGED:
+        message = _diverged(state[0])
+    elif code == RUN_MAX_STEPS:
+        message = _too_many(state[0], max_steps)
+    elif code == RUN_NONFINITE:
+        message = f"non-finite state (NaN/Inf) at t = {state[0]:.6g}"
+    elif code == RUN_SINGULAR:
+        message = (
+            f"mass matrix not positive definite at t = {state[0]:.6g} (slope under the "
+            "cart too large for the small-slope model)"
+        )
+    elif code != RUN_DONE:  # pragma: no cover
+        message = f"integrator returned code {code}"
+    return message
+
+
 def _run_fast(
     kernel: Kernel,
     y0: np.ndarray,
@@ -277,23 +298,8 @@ def _run_fast(
             progress.update(state[0])
     except KeyboardInterrupt:
         message = f"interrupted by the user at t = {state[0]:.6g}"
-    if message:
-        pass
-    elif code == RUN_STEP_TOO_SMALL:
-        message = _collapsed(state[0], state[1])
-    elif code == RUN_DIVERGED:
-        message = _diverged(state[0])
-    elif code == RUN_MAX_STEPS:
-        message = _too_many(state[0], max_steps)
-    elif code == RUN_NONFINITE:
-        message = f"non-finite state (NaN/Inf) at t = {state[0]:.6g}"
-    elif code == RUN_SINGULAR:
-        message = (
-            f"mass matrix not positive definite at t = {state[0]:.6g} (slope under the "
-            "cart too large for the small-slope model)"
-        )
-    elif code != RUN_DONE:  # pragma: no cover
-        message = f"integrator returned code {code}"
+    if not message:
+        message = _failure_message(code, state, max_steps)
     return (
         int(counters[0]),
         {
