@@ -28,7 +28,7 @@ from numpy_model import NumpyModel
 
 import beamcart as bc
 from beamcart.model import make_kernel
-from beamcart.motion import _pp_table
+from beamcart.piecewise import pp_table
 
 
 def _cpu(fun):
@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     )
 
     def gains_py(t):
-        g = _pp_table(gains[0], gains[1], np.array([t]))[0, 0]
+        g = pp_table(gains[0], gains[1], np.array([t]))[0, 0]
         return float(g[0]), float(g[1])
 
     npm = NumpyModel(
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     # the same again: the gain schedule's tuning targets now come from the cache
     _, rows["c_fast_cached_schedule"] = run_fast()
     # compiled RHS alone, no integrator: cost per call in a tight compiled loop
-    from beamcart.model import _rhs_into
+    from beamcart.model import rhs_into
 
     y = y0.copy()
     dy = np.empty_like(y)
@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     def loop(reps, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv):
         acc = 0.0
         for i in range(reps):
-            _rhs_into(0.37 + 1e-6 * i, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv)
+            rhs_into(0.37 + 1e-6 * i, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv)
             acc += dy[5]
         return acc
 

@@ -23,7 +23,7 @@ def main() -> None:
                 sample_dt=0.05,
             )
             drift = np.max(np.abs(r.energy - r.energy[0])) / r.energy[0]
-            print(f"{form:12s} {n:3d} {tip:6.2f} {s:4.1f} {r.stats['steps']:7d} {drift:12.3e}")
+            print(f"{form:12s} {n:3d} {tip:6.2f} {s:4.1f} {r.stats.steps:7d} {drift:12.3e}")
 
 
 if __name__ == "__main__":

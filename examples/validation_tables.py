@@ -11,10 +11,10 @@ import itertools
 import numpy as np
 
 import beamcart as bc
-from beamcart.linear import (
+from beamcart.linear import frequencies
+from beamcart.references import (
     exact_point_mass_frequencies,
     exact_tip_spring_mass_frequencies,
-    frequencies,
     galerkin_point_mass_frequencies,
 )
 from beamcart.metrics import envelope_at, settling_time

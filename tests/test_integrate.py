@@ -5,12 +5,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.integrate import DOP853, RKF45, Tableau, _trees
+from beamcart.integrate import DOP853, RKF45, Tableau, rooted_trees
 
 
 def test_tree_counts():
     # number of rooted trees with n nodes: OEIS A000081 = 1, 1, 2, 4, 9, 20, 48, 115
-    assert [len(_trees(n)) for n in range(1, 9)] == [1, 1, 2, 4, 9, 20, 48, 115]
+    assert [len(rooted_trees(n)) for n in range(1, 9)] == [1, 1, 2, 4, 9, 20, 48, 115]
 
 
 def test_rkf45_is_the_textbook_fehlberg_pair():
@@ -90,11 +90,12 @@ def test_rkf45_and_dop853_agree(moving_case):
     assert np.max(np.abs(a.tip - b.tip)) < 100 * 1e-8 * np.max(np.abs(b.tip))
 
 
-@pytest.mark.parametrize("method", ["DOP853", "RKF45"])
+@pytest.mark.parametrize("method", ["DOP853", "RKF45", "RK45"])
 @pytest.mark.parametrize(
     ("motion", "kd"), [(bc.Trapezoid(t1=20, t2=40, t3=60), 0.3), (bc.Stationary(0.7), 0.0)]
 )
 def test_fast_and_scipy_backends_agree(method, motion, kd):
+    # RK45 has no code of its own in the compiled loop: its tableau is data (issue #9)
     # same model, same controller; SciPy's solver is the reference (goal: within 10x rtol)
     sysm = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
     ctl = bc.ConstantGains(kdp=kd, kdq=kd)
@@ -103,4 +104,4 @@ def test_fast_and_scipy_backends_agree(method, motion, kd):
     ref = bc.simulate(sysm, motion, bc.Initial(), backend="scipy", **kw)
     assert np.max(np.abs(fast.tip - ref.tip)) < 10 * 1e-8 * np.max(np.abs(ref.tip))
     # accepted steps: same controller, so equal up to rounding-driven drift (few percent)
-    assert abs(fast.stats["steps"] - ref.stats["steps"]) <= 0.03 * ref.stats["steps"]
+    assert abs(fast.stats.steps - ref.stats.steps) <= 0.03 * ref.stats.steps

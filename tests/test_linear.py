@@ -5,12 +5,11 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.linear import (
+from beamcart.linear import frequencies, linear_matrices
+from beamcart.references import (
     exact_point_mass_frequencies,
     exact_tip_spring_mass_frequencies,
-    frequencies,
     galerkin_point_mass_frequencies,
-    linear_matrices,
 )
 from beamcart.model import make_kernel
 from beamcart.motion import Tabulated

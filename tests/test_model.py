@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from beamcart import ConstantGains, Stationary, System, Trapezoid
 from beamcart.basis import cantilever
-from beamcart.model import _power, make_kernel
+from beamcart.model import power_parts, make_kernel
 from beamcart.motion import Tabulated
 
 
@@ -222,12 +222,12 @@ def test_formulations_differ_only_by_slope_variation_terms():
 def _integrate_with_work(kern, y0, t_end, rtol=1e-12, atol=1e-14):
     """Integrate the model and the work of drive and control, W' = P (augmented state)."""
     n = y0.size
-    ph, ev, gv, out = np.empty((3, kern.n_modes)), np.empty((3, 1)), np.empty((3, 2)), np.empty(2)
+    out = np.empty(2)
 
     def rhs(t, z):
         dz = np.empty(n + 1)
         dz[:n] = kern.rhs(t, z[:n])
-        _power(t, z[:n], *kern.args(), ph, ev, gv, out)
+        power_parts(t, z[:n], kern.data, kern.work, out)
         dz[n] = out[0] + out[1]
         return dz
 

@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from beamcart import ConstantDeceleration, Stationary, Tabulated, Trapezoid, from_callable
-from beamcart.motion import _motion_from_dict
+from beamcart.motion import motion_from_dict
 
 
 def test_trapezoid_defaults():
@@ -50,7 +50,7 @@ def test_tabulated_and_callable():
     t = np.linspace(0, 100, 77)
     assert_allclose(m.position(t), fun(t), atol=1e-8)
     assert_allclose(m.speed(t), 0.5 * np.pi / 100 * np.sin(np.pi * t / 100), atol=1e-7)
-    back = _motion_from_dict(m.to_dict())
+    back = motion_from_dict(m.to_dict())
     assert_allclose(back.position(t), m.position(t))
 
 
@@ -65,7 +65,7 @@ def test_tabulated_and_callable():
         (lambda: Tabulated(t=(0, 1, 2, 3), s=(0, 0.5, 1.2, 1.0)), "leaves the beam"),
         (lambda: Tabulated(t=(0, 2, 1, 3), s=(0, 0.1, 0.2, 0.3)), "strictly increasing"),
         (lambda: Tabulated(t=(0, 1), s=(0, 1)), ">= 4"),
-        (lambda: _motion_from_dict({"kind": "zigzag"}), "motion.kind"),
+        (lambda: motion_from_dict({"kind": "zigzag"}), "motion.kind"),
     ],
 )
 def test_bad_profiles(make, match):

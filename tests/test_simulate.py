@@ -18,7 +18,7 @@ def short_run():
 
 def test_result_signals(short_run):
     r = short_run
-    assert r.complete and r.stats["message"] == "ok"
+    assert r.complete and r.stats.message == "ok"
     assert r.t[0] == 0 and r.t[-1] == 20.0 and r.t.size == 401
     assert r.alpha.shape == (401, 4) and r.y.shape == (401, 12)
     # eq. (2.25): initial beam in mode 1 with tip deflection v_t0
@@ -30,7 +30,7 @@ def test_result_signals(short_run):
     assert_allclose(r.tip, r.alpha @ b.values(1.0), atol=1e-14)
     assert_allclose(r.under_cart[::40], np.einsum("ti,ti->t", r.alpha[::40], b.values(r.s[::40])))
     assert_allclose(r.s, bc.Trapezoid().position(r.t))
-    assert r.stats["steps"] > 0 and r.stats["rhs_evals"] > r.stats["steps"]
+    assert r.stats.steps > 0 and r.stats.rhs_evals > r.stats.steps
 
 
 def test_xarray_and_netcdf_roundtrip(short_run, tmp_path):
@@ -54,7 +54,8 @@ def test_xarray_and_netcdf_roundtrip(short_run, tmp_path):
         ({"sample_dt": 1e-9, "t_end": 100.0}, "at most"),
         ({"backend": "gpu"}, "backend"),
         ({"method": "Euler"}, "method"),
-        ({"method": "RK45", "backend": "fast"}, "needs backend='scipy'"),
+        ({"max_steps": 0}, "max_steps"),
+        ({"max_stpes": 10}, "unknown option 'max_stpes'"),
     ],
 )
 def test_bad_arguments(kw, match):
@@ -92,7 +93,7 @@ def test_unstable_gain_stops_with_message_and_keeps_samples(backend):
         backend=backend,
     )
     assert not r.complete
-    assert "t = " in r.stats["message"]
+    assert "t = " in r.stats.message
     assert 0 < r.t[-1] < 200.0
     assert np.all(np.isfinite(r.y))
 

@@ -9,9 +9,9 @@ from numpy.testing import assert_allclose
 
 import beamcart as bc
 from beamcart.linear import frequencies
-from beamcart.motion import _pp_table
+from beamcart.piecewise import pp_table
+from beamcart.control import InternalResonanceController
 from beamcart.tuning import (
-    InternalResonanceController,
     sweep_acceleration,
     sweep_mass,
     sweep_omega_q,
@@ -79,7 +79,7 @@ def test_controller_keeps_omega1_equal_2_omega3_along_path(tuning):
     breaks, coeffs = ctl.schedule(sysm, motion, 420.0)
     rng = np.random.default_rng(5)
     ts = np.sort(rng.uniform(0, 420, 25))
-    g = _pp_table(breaks, coeffs, ts)[0]
+    g = pp_table(breaks, coeffs, ts)[0]
     worst = 0.0
     for t, (kp, kq) in zip(ts, g, strict=True):
         s, sd, sdd = motion(t)

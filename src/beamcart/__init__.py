@@ -2,39 +2,49 @@
 
 Model, simulation and vibration suppression by internal resonance, after the thesis
 "Vibration Suppression in a Traversing Mass Cantilever Beam System". All quantities are
-nondimensional (eq. 2.1); :class:`Physical` converts from SI.
+nondimensional (eq. 2.1); :class:`Physical` converts from SI. ``docs/architecture.md`` maps the
+modules.
 """
 
 from __future__ import annotations
 
 from .basis import Basis as Basis
+from .basis import ModeBasis as ModeBasis
 from .basis import cantilever as cantilever
 from .control import ConstantGains as ConstantGains
+from .control import Gains as Gains
+from .control import InternalResonanceController as InternalResonanceController
+from .control import Measurement as Measurement
+from .control import SampledController as SampledController
+from .integrate import SolverOptions as SolverOptions
 from .motion import ConstantDeceleration as ConstantDeceleration
 from .motion import Stationary as Stationary
 from .motion import Tabulated as Tabulated
 from .motion import Trapezoid as Trapezoid
 from .motion import from_callable as from_callable
+from .params import Initial as Initial
 from .params import Physical as Physical
 from .params import Scales as Scales
 from .params import System as System
-from .result import Initial as Initial
 from .result import Result as Result
 from .simulate import simulate as simulate
-from .tuning import InternalResonanceController as InternalResonanceController
 from .tuning import tune as tune
-
-__version__ = "0.1.0"
+from .version import __version__ as __version__
 
 __all__ = [
     "Basis",
     "ConstantDeceleration",
     "ConstantGains",
+    "Gains",
     "Initial",
     "InternalResonanceController",
+    "Measurement",
+    "ModeBasis",
     "Physical",
     "Result",
+    "SampledController",
     "Scales",
+    "SolverOptions",
     "Stationary",
     "System",
     "Tabulated",

@@ -16,22 +16,52 @@ with ``sinh y / (sin k + sinh k)`` formed from ``e^{y-k}`` so that nothing overf
 With this normalisation ``int phi_i phi_j = delta_ij``, ``int phi_i'' phi_j'' = k_i^4 delta_ij``
 and ``phi_i(1) = +-2``.
 
-Other boundary conditions can be added as further :class:`Basis` kinds: the simulation kernels
-only need values and first two derivatives at a point (:func:`_mode_at`).
+**The basis seam.** The simulation kernel needs, of a basis, the values and first two
+derivatives of its modes at a point and the diagonal of its stiffness matrix (the modes must be
+orthonormal, ``int phi_i phi_j = delta_ij``, as eq. 2.35). Anything with that interface
+(:class:`ModeBasis`) can be handed to :func:`beamcart.simulate`. The clamped-free modes are
+evaluated in closed form inside the compiled kernel (:func:`mode_eval`); any other basis is
+tabulated once into piecewise quintic Hermite polynomials (:class:`TabulatedBasis`, values and
+two derivatives exact at the nodes) that the same compiled routine evaluates as it evaluates s(t).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
 from .params import MAX_MODES
+from .piecewise import pp_table
 
-__all__ = ["Basis", "cantilever", "cantilever_roots"]
+__all__ = ["Basis", "ModeBasis", "TabulatedBasis", "cantilever", "cantilever_roots", "tabulate"]
+
+
+@runtime_checkable
+class ModeBasis(Protocol):
+    """What the simulation kernel needs of a Galerkin basis on ``[0, 1]``.
+
+    The modes must be orthonormal (``int_0^1 phi_i phi_j dx = delta_ij``) and their stiffness
+    matrix diagonal (``int_0^1 phi_i'' phi_j'' dx = K_i delta_ij``), as the eigenfunctions of
+    any self-adjoint beam problem are.
+    """
+
+    @property
+    def n(self) -> int:
+        """Number of modes."""
+        ...
+
+    def eval(self, x: float | np.ndarray, derivative: int = 0) -> np.ndarray:
+        """``phi_i`` (``derivative=0``), ``phi_i'`` (1) or ``phi_i''`` (2) at ``x``."""
+        ...
+
+    def stiffness(self) -> np.ndarray:
+        """Diagonal ``K_i`` of the stiffness matrix (``k_i^4`` for a uniform beam)."""
+        ...
 
 
 def cantilever_roots(n: int) -> np.ndarray:
@@ -55,8 +85,8 @@ def cantilever_roots(n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _mode_consts(k: float) -> tuple[float, float, float, float]:
-    """Per-mode constants of the stable form, ``(ek, sigma, a, den)`` (see :func:`_mode_eval`).
+def mode_consts(k: float) -> tuple[float, float, float, float]:
+    """Per-mode constants of the stable form, ``(ek, sigma, a, den)`` (see :func:`mode_eval`).
 
     ``ek = e^{-k}``, ``den = 2 e^{-k} (sin k + sinh k)``, ``sigma`` as in eq. (2.33) and
     ``a = (1 - sigma)(sin k + sinh k)``, all formed without overflow.
@@ -71,10 +101,10 @@ def _mode_consts(k: float) -> tuple[float, float, float, float]:
 
 
 @njit(cache=True)
-def _mode_eval(
+def mode_eval(
     k: float, ek: float, sigma: float, a: float, den: float, x: float
 ) -> tuple[float, float, float]:
-    """phi, phi', phi'' at ``x`` from the constants of :func:`_mode_consts`.
+    """phi, phi', phi'' at ``x`` from the constants of :func:`mode_consts`.
 
     Three transcendental calls: ``e^{-y}``, ``sin y``, ``cos y`` (``e^{y-k} = e^{-k} / e^{-y}``,
     a ratio of two normal numbers for every k of a 16-mode basis, so nothing overflows).
@@ -94,19 +124,19 @@ def _mode_eval(
 
 
 @njit(cache=True)
-def _mode_at(k: float, x: float) -> tuple[float, float, float]:
+def mode_at(k: float, x: float) -> tuple[float, float, float]:
     """phi, phi', phi'' of the clamped-free mode with wavenumber ``k`` at ``x`` in [0, 1]."""
-    ek, sigma, a, den = _mode_consts(k)
-    return _mode_eval(k, ek, sigma, a, den, x)
+    ek, sigma, a, den = mode_consts(k)
+    return mode_eval(k, ek, sigma, a, den, x)
 
 
 @njit(cache=True)
-def _mode_table(k: np.ndarray, x: np.ndarray) -> np.ndarray:
+def mode_table(k: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Array (3, len(x), len(k)): phi, phi', phi'' of every mode at every point."""
     out = np.empty((3, x.size, k.size))
     for a in range(x.size):
         for i in range(k.size):
-            f0, f1, f2 = _mode_at(k[i], x[a])
+            f0, f1, f2 = mode_at(k[i], x[a])
             out[0, a, i] = f0
             out[1, a, i] = f1
             out[2, a, i] = f2
@@ -144,7 +174,7 @@ class Basis:
         flat = np.atleast_1d(xa).ravel()
         if not np.all(np.isfinite(flat)) or flat.min() < 0.0 or flat.max() > 1.0:
             raise ValueError("x must lie in [0, 1] (positions along the beam, units of l)")
-        table = _mode_table(self.k, flat)[derivative]
+        table = mode_table(self.k, flat)[derivative]
         return table[0] if xa.ndim == 0 else table.reshape((*xa.shape, self.n))
 
     def values(self, x: float | np.ndarray) -> np.ndarray:
@@ -158,6 +188,10 @@ class Basis:
     def curvatures(self, x: float | np.ndarray) -> np.ndarray:
         """phi_i''(x)."""
         return self.eval(x, 2)
+
+    def stiffness(self) -> np.ndarray:
+        """Diagonal of the stiffness matrix, ``k_i^4`` (eq. 2.36)."""
+        return self.k**4
 
     def mass_matrix(self) -> np.ndarray:
         """``M_ij = int_0^1 phi_i phi_j dx = delta_ij`` (eq. 2.35, closed form)."""
@@ -177,3 +211,101 @@ def cantilever(n: int) -> Basis:
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= MAX_MODES:
         raise ValueError(f"n_modes = {n!r} must be an integer in [1, {MAX_MODES}]")
     return Basis(kind="clamped-free", k=cantilever_roots(int(n)))
+
+
+@dataclass(frozen=True, eq=False)
+class TabulatedBasis:
+    """Any :class:`ModeBasis`, tabulated as piecewise quintic Hermite polynomials in ``x``.
+
+    On each of ``pieces`` equal intervals the quintic matches phi, phi' and phi'' of every mode at
+    both ends, so the table is C2 and exact at the nodes; between them the error is
+    ``O(h^6 phi^(6))`` (about 1e-12 relative for 16 clamped-free modes with 2048 pieces). The
+    layout is that of :mod:`beamcart.motion` (one channel per mode), which the compiled kernel
+    evaluates.
+
+    Attributes
+    ----------
+    breaks : numpy.ndarray
+        Nodes ``0 = x_0 < ... < x_N = 1``.
+    coeffs : numpy.ndarray
+        ``(N, 6, n)``: ascending powers of ``x - x_k`` on piece ``k``, per mode.
+    stiffness_diagonal : numpy.ndarray
+        The source basis's ``K_i``.
+    """
+
+    breaks: np.ndarray
+    coeffs: np.ndarray
+    stiffness_diagonal: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of modes."""
+        return int(self.coeffs.shape[2])
+
+    def eval(self, x: float | np.ndarray, derivative: int = 0) -> np.ndarray:
+        """Mode values (0), slopes (1) or curvatures (2) at ``x`` (shape as :meth:`Basis.eval`)."""
+        if derivative not in (0, 1, 2):
+            raise ValueError(f"derivative = {derivative!r} must be 0, 1 or 2")
+        xa = np.asarray(x, dtype=float)
+        flat = np.atleast_1d(xa).ravel()
+        if not np.all(np.isfinite(flat)) or flat.min() < 0.0 or flat.max() > 1.0:
+            raise ValueError("x must lie in [0, 1] (positions along the beam, units of l)")
+        table = pp_table(self.breaks, self.coeffs, flat)[derivative]
+        return table[0] if xa.ndim == 0 else table.reshape((*xa.shape, self.n))
+
+    def stiffness(self) -> np.ndarray:
+        """Diagonal of the stiffness matrix (copied from the source basis)."""
+        return self.stiffness_diagonal.copy()
+
+
+def tabulate(basis: ModeBasis, pieces: int = 2048) -> TabulatedBasis:
+    """Tabulate a basis for the compiled kernel (:class:`TabulatedBasis`).
+
+    Parameters
+    ----------
+    basis : ModeBasis
+        Source of values, slopes and curvatures.
+    pieces : int
+        Number of equal intervals on ``[0, 1]``, 8..65536.
+
+    Returns
+    -------
+    TabulatedBasis
+
+    Raises
+    ------
+    ValueError
+        If ``basis`` lacks the interface or returns arrays of the wrong shape or non-finite ones.
+    """
+    if not isinstance(basis, ModeBasis):
+        raise ValueError(
+            f"basis must supply n, eval(x, derivative) and stiffness(); got {type(basis).__name__}"
+        )
+    if isinstance(basis, TabulatedBasis):
+        return basis
+    if isinstance(pieces, bool) or not isinstance(pieces, int) or not 8 <= pieces <= 65536:
+        raise ValueError(f"pieces = {pieces!r} must be an integer in [8, 65536]")
+    n = int(basis.n)
+    x = np.linspace(0.0, 1.0, pieces + 1)
+    f = [np.asarray(basis.eval(x, d), dtype=float) for d in (0, 1, 2)]
+    kd = np.asarray(basis.stiffness(), dtype=float)
+    if any(a.shape != (x.size, n) for a in f) or kd.shape != (n,):
+        raise ValueError(
+            f"basis.eval must return shape (len(x), n) = ({x.size}, {n}) and stiffness() ({n},)"
+        )
+    if not all(np.all(np.isfinite(a)) for a in (*f, kd)) or np.any(kd <= 0):
+        raise ValueError("basis values must be finite and its stiffness diagonal positive")
+    h = np.diff(x)[:, None]
+    y0, y1 = f[0][:-1], f[0][1:]
+    d0, d1 = f[1][:-1], f[1][1:]
+    c0, c1 = f[2][:-1], f[2][1:]
+    # quintic Hermite on [0, h]: a0..a2 from the left end, a3..a5 solve the right-end conditions
+    a0, a1, a2 = y0, d0, 0.5 * c0
+    r0 = y1 - (a0 + a1 * h + a2 * h**2)
+    r1 = d1 - (a1 + 2.0 * a2 * h)
+    r2 = c1 - 2.0 * a2
+    a3 = (10.0 * r0 - 4.0 * r1 * h + 0.5 * r2 * h**2) / h**3
+    a4 = (-15.0 * r0 + 7.0 * r1 * h - r2 * h**2) / h**4
+    a5 = (6.0 * r0 - 3.0 * r1 * h + 0.5 * r2 * h**2) / h**5
+    coeffs = np.ascontiguousarray(np.stack([a0, a1, a2, a3, a4, a5], axis=1))
+    return TabulatedBasis(breaks=x, coeffs=coeffs, stiffness_diagonal=kd)

@@ -10,15 +10,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .fileio import OutputDir, check_output_path, write_json
+from .linear import MODELS
+from .params import FORMULATIONS
 
 __all__ = ["main"]
 
@@ -36,82 +38,6 @@ def _log(args: argparse.Namespace, msg: str, level: int = 1) -> None:
     verbosity = 0 if args.quiet else (2 if args.verbose else 1)
     if level <= verbosity:
         print(msg, file=sys.stderr)
-
-
-def _json_default(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def write_json(path: Path, data: Any) -> None:
-    """Write JSON atomically (temporary file + rename)."""
-    from .result import atomic_write
-
-    text = json.dumps(data, indent=2, default=_json_default, allow_nan=True)
-    atomic_write(path, lambda tmp: tmp.write_text(text + "\n"))
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-class OutputDir:
-    """Build an output directory in a temporary sibling and move it into place at the end.
-
-    The destination is either absent (until :meth:`commit`) or complete; an existing destination
-    is refused unless ``force`` (it is then replaced only once the new one is complete).
-    """
-
-    def __init__(self, dest: str | Path, force: bool) -> None:
-        self.dest = Path(dest)
-        if self.dest.exists() and not self.dest.is_dir():
-            raise UsageError(f"--out {self.dest} exists and is not a directory")
-        if self.dest.is_dir() and any(self.dest.iterdir()) and not force:
-            raise UsageError(
-                f"--out {self.dest} already exists and is not empty (use --force to replace it)"
-            )
-        self.dest.parent.mkdir(parents=True, exist_ok=True)
-        self._clean_stale()
-        self.tmp = Path(
-            tempfile.mkdtemp(prefix=f".{self.dest.name}.tmp-{os.getpid()}-", dir=self.dest.parent)
-        )
-
-    def _clean_stale(self) -> None:
-        """Remove temporary folders left by killed runs (their owner process is gone)."""
-        for p in self.dest.parent.glob(f".{self.dest.name}.tmp-*-*"):
-            try:
-                pid = int(p.name.split(".tmp-", 1)[1].split("-", 1)[0])
-            except (IndexError, ValueError):
-                continue
-            if pid == os.getpid() or not _pid_alive(pid):
-                shutil.rmtree(p, ignore_errors=True)
-
-    def path(self, name: str) -> Path:
-        return self.tmp / name
-
-    def commit(self) -> Path:
-        if self.dest.exists():
-            old = self.dest.with_name(f".{self.dest.name}.tmp-{os.getpid()}-old")
-            os.replace(self.dest, old)
-            os.replace(self.tmp, self.dest)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(self.tmp, self.dest)
-        return self.dest
-
-    def discard(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
 
 
 # ----------------------------------------------------------------------------------- run
@@ -145,10 +71,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         result = cfg.simulate(progress=not args.quiet and sys.stderr.isatty())
         wall = time.perf_counter() - t0
-        result.to_netcdf(
-            out.path("response.nc"),
-            extra_attrs={"config_sha256": cfg.digest(), "config": json.dumps(cfg.to_dict())},
-        )
+        result.to_netcdf(out.path("response.nc"), extra_attrs={"config": json.dumps(cfg.to_dict())})
         summary = {
             "beamcart_version": __version__,
             "config_file": str(args.config),
@@ -180,19 +103,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     files = ", ".join(sorted(p.name for p in dest.iterdir()))
     _log(
         args,
-        f"config sha256 {cfg.digest()}; solver: {result.stats['message']}, "
-        f"{result.stats['rejected']} rejected steps, setup "
-        f"{result.stats['setup_time']:.3f} s, integration {result.stats['wall_time']:.3f} s",
+        f"config sha256 {cfg.digest()}; solver: {result.stats.message}, "
+        f"{result.stats.rejected} rejected steps, setup "
+        f"{result.stats.setup_time:.3f} s, integration {result.stats.wall_time:.3f} s",
         level=2,
     )
     _log(
         args,
-        f"wrote {dest}/ ({files}) in {wall:.2f} s: {result.stats['steps']} steps, "
-        f"{result.stats['rhs_evals']} RHS evaluations",
+        f"wrote {dest}/ ({files}) in {wall:.2f} s: {result.stats.steps} steps, "
+        f"{result.stats.rhs_evals} RHS evaluations",
     )
     if not result.complete:
         print(
-            f"beamcart: run stopped early: {result.stats['message']} "
+            f"beamcart: run stopped early: {result.stats.message} "
             f"(partial result written, marked incomplete)",
             file=sys.stderr,
         )
@@ -238,12 +161,12 @@ def _add_tune(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sddot", type=float, default=0.0, help="cart acceleration s'' (default 0)")
     p.add_argument(
         "--model",
-        choices=("one_mode", "n_mode"),
-        default="one_mode",
+        choices=MODELS,
+        default=MODELS[0],
         help="tuning model (default one_mode, as the thesis)",
     )
     p.add_argument("--n-modes", type=int, default=4, help="modes for --model n_mode")
-    p.add_argument("--formulation", choices=("lagrangian", "thesis"), default="lagrangian")
+    p.add_argument("--formulation", choices=FORMULATIONS, default=FORMULATIONS[0])
     p.add_argument(
         "--profile",
         choices=("trapezoid",),
@@ -279,8 +202,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             print(f"  Omega_3  = {t.omega3:.10g}")
             print(f"  sigma    = {t.sigma:.10g}")
         return EXIT_OK
+    from .fileio import atomic_write
     from .motion import Trapezoid
-    from .result import atomic_write
 
     if args.dt <= 0:
         raise UsageError(f"--dt = {args.dt:g} must be > 0")
@@ -323,7 +246,7 @@ def _add_frequencies(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sdot", type=float, default=0.0)
     p.add_argument("--sddot", type=float, default=0.0)
     p.add_argument("--n-modes", type=int, default=4)
-    p.add_argument("--formulation", choices=("lagrangian", "thesis"), default="lagrangian")
+    p.add_argument("--formulation", choices=FORMULATIONS, default=FORMULATIONS[0])
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
@@ -386,11 +309,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------------- sweep
 def _add_sweep(p: argparse.ArgumentParser) -> None:
+    from .sweep import EXECUTORS
+
     p.add_argument("spec", help="sweep TOML ([base] config + [grid] or [[runs]])")
     p.add_argument("--out", required=True, help="sweep directory (resumed if it exists)")
     p.add_argument(
         "--executor",
-        choices=("serial", "process", "dask"),
+        choices=EXECUTORS,
         default="dask",
         help="where runs execute (default dask: a LocalCluster unless --scheduler)",
     )
@@ -412,11 +337,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         sweep = load_sweep(args.spec)
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
-    out = Path(args.out)
-    if args.force and out.exists():
-        shutil.rmtree(out)
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
+    if isinstance(args.workers, int) and not 1 <= args.workers <= 1024:
+        raise UsageError(f"--workers = {args.workers} must be in [1, 1024]")
     if args.executor == "dask":
         try:
             import dask.distributed  # noqa: F401
@@ -425,21 +349,46 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                 "the dask executor needs dask[distributed] (pip install "
                 "'beamcart[sweep]'); or use --executor process"
             ) from None
-    info = run_sweep(
-        sweep,
-        out,
-        executor=args.executor,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        progress=not args.quiet and sys.stderr.isatty(),
-        log=lambda m: _log(args, m),
-    )
+    # every argument is valid: only now touch the filesystem
+    out = check_output_path(args.out, force=True)
+    fresh = None
+    if args.force and out.is_dir() and any(out.iterdir()):
+        fresh = OutputDir(out, force=True)  # built beside, swapped in at the end
+    elif out.is_dir() and any(out.iterdir()) and not (out / "sweep.json").is_file():
+        raise UsageError(
+            f"--out {out} exists and is not a beamcart sweep folder (no sweep.json); choose "
+            "another folder"
+        )
+    target = fresh.tmp if fresh is not None else out
+    try:
+        info = run_sweep(
+            sweep,
+            target,
+            executor=args.executor,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.quiet and sys.stderr.isatty(),
+            log=lambda m: _log(args, m),
+        )
+        if fresh is not None:
+            fresh.commit()
+    except BaseException:
+        if fresh is not None:
+            fresh.discard()
+        raise
     _log(
         args,
         f"wrote {out}/table.nc and table.csv: {info['runs']} runs ({info['ran']} run now, "
         f"{info['skipped']} resumed, {info['failed']} incomplete) in "
         f"{info['wall_time_s']:.1f} s",
     )
+    if info["failed"]:
+        print(
+            f"beamcart: {info['failed']} of {info['runs']} runs did not complete (see the "
+            "'message' column of table.csv)",
+            file=sys.stderr,
+        )
+        return EXIT_RUN_FAILED
     return EXIT_OK
 
 

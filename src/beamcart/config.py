@@ -17,148 +17,175 @@ records the scales.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
-import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from .control import ConstantGains
-from .motion import Motion, _motion_from_dict
-from .params import System
-from .result import Initial
+from .control import CONTROLLERS, ConstantGains, InternalResonanceController
+from .fileio import digest
+from .integrate import SolverOptions
+from .motion import MOTIONS, Motion, Trapezoid, motion_from_dict
+from .params import Initial, Physical, System
+from .result import run_record
 
-__all__ = ["ConfigError", "RunConfig", "Solver", "load_config", "parse_config"]
+__all__ = ["PLANT_KEYS", "ConfigError", "RunConfig", "dump_toml", "load_config", "parse_config"]
+
+#: The fields of :class:`System` a ``[plant]`` section may set differently from ``[system]``.
+PLANT_KEYS = ("stiffness_scale", "m")
+#: Sections of a nondimensional run config, in the order they are written.
+SECTIONS = ("system", "plant", "motion", "initial", "controller", "solver")
 
 
 class ConfigError(ValueError):
     """A config problem; the message names the file, the section and the field."""
 
 
-@dataclass(frozen=True)
-class Solver:
-    """Solver settings of a run (arguments of :func:`beamcart.simulate`)."""
-
-    t_end: float | None = None
-    method: str = "DOP853"
-    backend: str = "fast"
-    rtol: float = 1e-8
-    atol: float = 1e-11
-    sample_dt: float = 0.01
-    max_step: float = math.inf
-
-    def kwargs(self) -> dict[str, Any]:
-        return {
-            "method": self.method,
-            "backend": self.backend,
-            "rtol": self.rtol,
-            "atol": self.atol,
-            "sample_dt": self.sample_dt,
-            "max_step": self.max_step,
-        }
-
-    def to_dict(self) -> dict[str, Any]:
-        d = {f.name: getattr(self, f.name) for f in fields(self)}
-        if d["t_end"] is None:
-            del d["t_end"]
-        if math.isinf(d["max_step"]):
-            del d["max_step"]
-        return d
-
-
-def _controller_from_dict(d: dict[str, Any]) -> Any:
-    d = dict(d)
-    kind = d.pop("kind", "constant")
-    if kind == "constant":
-        return ConstantGains(**d)
-    if kind == "internal_resonance":
-        from .tuning import InternalResonanceController
-
-        return InternalResonanceController(**d)
-    raise ValueError(f"controller.kind = {kind!r} is not one of constant, internal_resonance")
+def _keys(cls: type) -> tuple[str, ...]:
+    """Config keys of a dataclass: its init fields (a registry kind adds ``kind``)."""
+    names = tuple(f.name for f in fields(cls) if f.init and f.name != "model")
+    return ("kind", *names) if hasattr(cls, "kind") else names
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything one simulation needs."""
+    """Everything one simulation needs, as read from a config.
+
+    Parameters
+    ----------
+    system : System
+        The nominal system (``[system]``): what controllers design from.
+    motion : Motion
+        Cart motion (``[motion]``).
+    initial : Initial
+        Initial values (``[initial]``).
+    controller : Controller
+        Gains (``[controller]``).
+    solver : SolverOptions
+        Solver settings (``[solver]``).
+    plant : dict
+        ``[plant]``: fields of :data:`PLANT_KEYS` in which the simulated plant differs from
+        ``system`` (empty: the plant is the model).
+    provenance : dict, optional
+        For configs given in SI units: the physical inputs and the scales (not hashed).
+    """
 
     system: System = field(default_factory=System)
-    motion: Motion = field(default_factory=lambda: _motion_from_dict({"kind": "trapezoid"}))
+    motion: Motion = field(default_factory=Trapezoid)
     initial: Initial = field(default_factory=Initial)
     controller: Any = field(default_factory=ConstantGains)
-    solver: Solver = field(default_factory=Solver)
-    #: for configs given in SI units: the physical inputs and the scales (not part of the hash)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    plant: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] | None = field(default=None, compare=False)
 
     @property
     def t_end(self) -> float:
-        if self.solver.t_end is not None:
-            return self.solver.t_end
-        return self.motion.t_end if self.motion.t_end > 0 else 100.0
+        """Final time: ``solver.t_end`` or the end of the motion (100 for a cart at rest)."""
+        from .simulate import default_t_end
+
+        return self.solver.t_end if self.solver.t_end is not None else default_t_end(self.motion)
+
+    @property
+    def plant_system(self) -> System:
+        """The simulated system: ``system`` with the ``[plant]`` fields replaced."""
+        return dataclasses.replace(self.system, **self.plant) if self.plant else self.system
+
+    @property
+    def bound_controller(self) -> Any:
+        """The controller with ``model = system`` when the plant differs from the model."""
+        ctl = self.controller
+        if self.plant_system != self.system and isinstance(ctl, InternalResonanceController):
+            return dataclasses.replace(ctl, model=self.system)
+        return ctl
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        """The config as sections (TOML form; ``[plant]`` only when set).
+
+        Returns
+        -------
+        dict
+        """
+        d = {
             "system": self.system.to_dict(),
+            "plant": dict(self.plant),
             "motion": self.motion.to_dict(),
             "initial": self.initial.to_dict(),
             "controller": self.controller.to_dict(),
             "solver": self.solver.to_dict(),
         }
+        if not d["plant"]:
+            del d["plant"]
+        return d
+
+    def record(self) -> dict[str, Any]:
+        """The run's canonical inputs (:func:`beamcart.result.run_record`).
+
+        Returns
+        -------
+        dict
+        """
+        solver = dataclasses.replace(self.solver, t_end=self.t_end)
+        ctl = self.bound_controller.to_dict()
+        return run_record(self.plant_system, self.motion, self.initial, ctl, solver)
 
     def digest(self) -> str:
-        """SHA-256 of the canonical JSON form: equal configs give equal hashes."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()
+        """The run's canonical hash: equal to ``Result.config_sha256`` of :meth:`simulate`.
+
+        Returns
+        -------
+        str
+            SHA-256 hex digest of :meth:`record`.
+        """
+        return digest(self.record())
 
     def simulate(self, progress: bool = False) -> Any:
+        """Run it (:func:`beamcart.simulate` on the plant, the controller bound to the model).
+
+        Parameters
+        ----------
+        progress : bool
+            Show a progress bar.
+
+        Returns
+        -------
+        Result
+        """
         from .simulate import simulate
 
         return simulate(
-            self.system,
+            self.plant_system,
             self.motion,
             self.initial,
-            self.t_end,
-            self.controller,
+            None,
+            self.bound_controller,
+            solver=self.solver,
             progress=progress,
-            **self.solver.kwargs(),
         )
 
     def check(self) -> None:
-        """Everything :func:`beamcart.simulate` would check, without running."""
-        from .simulate import _validate
+        """Everything :func:`beamcart.simulate` would check, without running.
 
-        _validate(
-            self.system,
-            self.motion,
-            self.initial,
-            self.t_end,
-            self.solver.method,
-            self.solver.rtol,
-            self.solver.atol,
-            self.solver.sample_dt,
-            self.solver.backend,
-            self.solver.max_step,
-        )
-        self.controller.schedule(self.system, self.motion, self.t_end)
+        Raises
+        ------
+        ValueError
+            As :func:`beamcart.simulate.validate_inputs` and the controller's schedule.
+        """
+        from .simulate import validate_inputs
+
+        validate_inputs(self.plant_system, self.motion, self.initial, self.solver, self.controller)
+        if hasattr(self.controller, "schedule"):
+            self.bound_controller.schedule(self.plant_system, self.motion, self.t_end)
 
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
-    "system": tuple(f.name for f in fields(System)),
-    "initial": ("tip", "p", "q"),
-    "solver": tuple(f.name for f in fields(Solver)),
+    "system": _keys(System),
+    "plant": PLANT_KEYS,
+    "initial": _keys(Initial),
+    "solver": _keys(SolverOptions),
 }
-_MOTION_KEYS = {
-    "trapezoid": ("kind", "s0", "s1", "t1", "t2", "t3"),
-    "constant_deceleration": ("kind", "s0", "s1", "T"),
-    "stationary": ("kind", "s"),
-    "table": ("kind", "t", "s", "bc"),
-}
-_CONTROLLER_KEYS = {
-    "constant": ("kind", "kp", "kq", "kdp", "kdq"),
-    "internal_resonance": ("kind", "kdp", "kdq", "tuning", "grid_dt"),
-}
+_MOTION_KEYS = {kind: _keys(cls) for kind, cls in MOTIONS.items()}
+_CONTROLLER_KEYS = {kind: _keys(cls) for kind, cls in CONTROLLERS.items()}
 
 
 def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
@@ -179,20 +206,7 @@ def _build(where: str, make: Any) -> Any:
         raise ConfigError(f"[{where}] {exc}") from None
 
 
-_PHYSICAL_KEYS = (
-    "length",
-    "area",
-    "density",
-    "inertia",
-    "modulus",
-    "mass",
-    "k_p",
-    "k_q",
-    "p_e",
-    "q_e",
-    "n_modes",
-    "formulation",
-)
+_PHYSICAL_KEYS = (*_keys(Physical), "n_modes", "formulation")
 _TIME_KEYS = {
     "motion": ("t1", "t2", "t3", "T", "t"),
     "solver": ("t_end", "sample_dt", "max_step"),
@@ -206,8 +220,6 @@ def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], di
 
     Returns ``(config, provenance)`` where provenance holds the physical inputs and the scales.
     """
-    from .params import Physical
-
     phys_d = _check_keys("physical", data["physical"], _PHYSICAL_KEYS)
     if "system" in data:
         raise ConfigError("give either [system] (nondimensional) or [physical] (SI), not both")
@@ -226,7 +238,7 @@ def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], di
             return [x * f for x in v]
         return v * f
 
-    for section in ("motion", "initial", "controller", "solver"):
+    for section in ("plant", "motion", "initial", "controller", "solver"):
         if section not in data:
             continue
         if not isinstance(data[section], dict):
@@ -238,6 +250,8 @@ def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], di
         for key in _LENGTH_KEYS.get(section, ()):
             if key in sec:
                 sec[key] = conv(section, key, sec[key], 1.0 / sc.length)
+        if section == "plant" and "m" in sec:
+            sec["m"] = conv(section, "m", sec["m"], 1.0 / sc.mass)  # kg -> m / (rho A l)
         if section == "controller":
             for key in ("kp", "kq"):
                 if key in sec:
@@ -254,7 +268,23 @@ def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], di
 
 
 def parse_config(data: dict[str, Any]) -> RunConfig:
-    """Validate a config mapping (as read from TOML) and build the objects."""
+    """Validate a config mapping (as read from TOML) and build the objects.
+
+    Parameters
+    ----------
+    data : dict
+        Sections ``system`` (or ``physical``), ``plant``, ``motion``, ``initial``, ``controller``,
+        ``solver``.
+
+    Returns
+    -------
+    RunConfig
+
+    Raises
+    ------
+    ConfigError
+        Naming the section and the field.
+    """
     if not isinstance(data, dict):
         raise ConfigError("a config must be a table")
     if "physical" in data:
@@ -266,20 +296,22 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
             }
         )
         return dataclasses.replace(cfg, provenance=prov)
-    unknown = sorted(set(data) - {"system", "motion", "initial", "controller", "solver"})
+    unknown = sorted(set(data) - set(SECTIONS))
     if unknown:
         raise ConfigError(
-            f"unknown section [{unknown[0]}] (allowed: system or physical, motion, initial, "
-            "controller, solver)"
+            f"unknown section [{unknown[0]}] (allowed: system or physical, "
+            f"{', '.join(SECTIONS[1:])})"
         )
     sys_d = _check_keys("system", data.get("system", {}), _SECTIONS["system"])
     system = _build("system", lambda: System(**sys_d))
+    plant = _check_keys("plant", data.get("plant", {}), _SECTIONS["plant"])
+    _build("plant", lambda: dataclasses.replace(system, **plant))
     mot_d = data.get("motion", {"kind": "trapezoid"})
     kind = mot_d.get("kind", "trapezoid") if isinstance(mot_d, dict) else None
     if kind not in _MOTION_KEYS:
         raise ConfigError(f"[motion] kind = {kind!r} is not one of {', '.join(_MOTION_KEYS)}")
     mot_d = _check_keys("motion", mot_d, _MOTION_KEYS[kind])
-    motion = _build("motion", lambda: _motion_from_dict(mot_d))
+    motion = _build("motion", lambda: motion_from_dict(mot_d))
     ini_d = _check_keys("initial", data.get("initial", {}), _SECTIONS["initial"])
     initial = _build("initial", lambda: Initial(**ini_d))
     ctl_d = data.get("controller", {"kind": "constant"})
@@ -289,12 +321,33 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
             f"[controller] kind = {ckind!r} is not one of {', '.join(_CONTROLLER_KEYS)}"
         )
     ctl_d = _check_keys("controller", ctl_d, _CONTROLLER_KEYS[ckind])
-    controller = _build("controller", lambda: _controller_from_dict(ctl_d))
+    controller = _build("controller", lambda: controller_from_dict(ctl_d))
     sol_d = _check_keys("solver", data.get("solver", {}), _SECTIONS["solver"])
-    solver = _build("solver", lambda: Solver(**sol_d))
-    cfg = RunConfig(system, motion, initial, controller, solver)
+    solver = _build("solver", lambda: SolverOptions(**sol_d))
+    cfg = RunConfig(system, motion, initial, controller, solver, plant=plant)
     _build("solver", cfg.check)
     return cfg
+
+
+def controller_from_dict(d: dict[str, Any]) -> Any:
+    """Inverse of a controller's ``to_dict`` (registry :data:`beamcart.control.CONTROLLERS`).
+
+    Parameters
+    ----------
+    d : dict
+        Config form with a ``kind`` key (default ``"constant"``).
+
+    Returns
+    -------
+    Controller
+    """
+    d = dict(d)
+    kind = d.pop("kind", "constant")
+    if kind not in CONTROLLERS:
+        raise ValueError(f"controller.kind = {kind!r} is not one of {', '.join(CONTROLLERS)}")
+    if isinstance(d.get("model"), dict):
+        d["model"] = System(**d["model"])
+    return CONTROLLERS[kind](**d)
 
 
 def load_config(path: str | Path) -> RunConfig:

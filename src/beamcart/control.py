@@ -1,27 +1,146 @@
-"""Feedback on the mass (thesis sec. 3.3, Fig. 3.7).
+"""Controllers: feedback on the mass (thesis sec. 3.3, Fig. 3.7), one home for all of them.
 
-A controller supplies position gains ``K_p(t)``, ``K_q(t)`` (effective stiffnesses
-``omega_p^2 - K_p`` and ``omega_q^2 - K_q`` acting on ``p - p_e`` and ``q - q_e``) and constant
-velocity gains ``K_dp``, ``K_dq`` (damping terms ``K_dp p'`` and ``K_dq q'`` in eqs. 3.7-3.8).
-The schedule is handed to the compiled right-hand side as a two-channel piecewise polynomial
-(layout of :mod:`beamcart.motion`), so any smooth schedule costs the same to evaluate.
+A controller supplies position gains ``K_p``, ``K_q`` (effective stiffnesses
+``omega_p^2 - K_p`` and ``omega_q^2 - K_q`` acting on ``p - p_e`` and ``q - q_e``) and velocity
+gains ``K_dp``, ``K_dq`` (damping terms ``K_dp p'`` and ``K_dq q'`` in eqs. 3.7-3.8). Two kinds
+plug into :func:`beamcart.simulate`:
+
+* **scheduled** (:class:`Controller`): the gains are known in advance as functions of time,
+  handed to the compiled right-hand side as a piecewise polynomial (:mod:`beamcart.piecewise`),
+  so any smooth schedule costs the same to evaluate. :class:`ConstantGains` and
+  :class:`InternalResonanceController` are of this kind.
+* **sampled-data** (:class:`SampledController`): called every ``dt_c`` with the measured signals
+  (:class:`Measurement`), it returns :class:`Gains` held constant until the next sample
+  (zero-order hold). Both backends stop exactly at the sample instants, so no step straddles a
+  change of gains. This is the seam for response-based tuning and observers.
+
+A controller designs from *its own* model of the system; the simulation runs a plant that may
+differ (``InternalResonanceController(..., model=nominal)``).
+
+:data:`CONTROLLERS` is the registry the config reads (``[controller] kind = ...``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
+from .linear import MODELS
 from .motion import Motion
-from .params import System, _check_real
+from .params import System, check_real
+from .tuning import TuningCurve, tune, tuning_curve
 
-__all__ = ["ConstantGains", "Controller"]
+__all__ = [
+    "CONTROLLERS",
+    "ConstantGains",
+    "Controller",
+    "Gains",
+    "InternalResonanceController",
+    "Measurement",
+    "SampledController",
+    "config_dict",
+    "is_sampled",
+]
 
 
+def config_dict(ctl: Any) -> dict[str, Any]:
+    """Config form of a controller dataclass: ``kind`` and every field (``model`` if set).
+
+    Parameters
+    ----------
+    ctl : dataclass instance
+        A controller with a ``kind`` class attribute.
+
+    Returns
+    -------
+    dict
+    """
+    out: dict[str, Any] = {"kind": ctl.kind}
+    for f in dataclasses.fields(ctl):
+        v = getattr(ctl, f.name)
+        if isinstance(v, System):
+            out[f.name] = v.to_dict()
+        elif v is not None:
+            out[f.name] = v
+    return out
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains held by a sampled-data controller until its next sample.
+
+    Parameters
+    ----------
+    kp, kq : float
+        Position gains (effective stiffness ``omega^2 - K`` must stay > 0).
+    kdp, kdq : float
+        Velocity gains.
+    """
+
+    kp: float = 0.0
+    kq: float = 0.0
+    kdp: float = 0.0
+    kdq: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kq", "kdp", "kdq"):
+            object.__setattr__(
+                self, name, check_real(f"gains.{name}", getattr(self, name), lo=-1e8, hi=1e8)
+            )
+
+    def as_array(self) -> np.ndarray:
+        """``[kp, kq, kdp, kdq]`` (the kernel's gain channels).
+
+        Returns
+        -------
+        numpy.ndarray
+        """
+        return np.array([self.kp, self.kq, self.kdp, self.kdq])
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Signals a sampled-data controller sees at a sample instant (nondimensional).
+
+    Attributes
+    ----------
+    t : float
+        Time.
+    s, sdot, sddot : float
+        Cart position, speed and acceleration.
+    p, q, pdot, qdot : float
+        Mass displacements relative to the cart and their rates.
+    tip, tip_rate : float
+        Beam tip deflection ``v(1, t)`` and its rate.
+    under_cart : float
+        Deflection under the cart ``v(s, t)``.
+    state : numpy.ndarray
+        The full state ``(p, q, alpha, p', q', alpha')`` (for observers and tests).
+    """
+
+    t: float
+    s: float
+    sdot: float
+    sddot: float
+    p: float
+    q: float
+    pdot: float
+    qdot: float
+    tip: float
+    tip_rate: float
+    under_cart: float
+    state: np.ndarray
+
+
+@runtime_checkable
 class Controller(Protocol):
-    """What :func:`beamcart.simulate` needs from a controller."""
+    """A scheduled controller: what :func:`beamcart.simulate` needs of it."""
 
     @property
     def kdp(self) -> float:
@@ -44,6 +163,63 @@ class Controller(Protocol):
         ...
 
 
+@runtime_checkable
+class SampledController(Protocol):
+    """A sampled-data controller: gains from measurements, held for ``dt_c`` (zero-order hold)."""
+
+    @property
+    def dt_c(self) -> float:
+        """Sampling period (nondimensional time)."""
+        ...
+
+    def update(self, measurement: Measurement) -> Gains:
+        """Gains to hold from ``measurement.t`` until the next sample."""
+        ...
+
+    def to_dict(self) -> dict[str, Any]:
+        """Config form, with a ``kind`` key."""
+        ...
+
+
+def is_sampled(controller: Any) -> bool:
+    """True for a sampled-data controller (:class:`SampledController`).
+
+    Parameters
+    ----------
+    controller : object
+
+    Returns
+    -------
+    bool
+    """
+    return hasattr(controller, "update") and hasattr(controller, "dt_c")
+
+
+def check_effective_stiffness(system: System, kp: float, kq: float, when: str = "") -> None:
+    """Raise if ``omega_p^2 - kp`` or ``omega_q^2 - kq`` is not positive.
+
+    Parameters
+    ----------
+    system : System
+        The plant.
+    kp, kq : float
+        Position gains.
+    when : str
+        Appended to the message (e.g. ``" at t = 50"``).
+
+    Raises
+    ------
+    ValueError
+        A negative effective stiffness makes the mass statically unstable.
+    """
+    for name, w2, kk in (("kp", system.omega_p**2, kp), ("kq", system.omega_q**2, kq)):
+        if w2 - kk <= 0.0:
+            raise ValueError(
+                f"controller.{name} = {kk:g}{when} makes the effective stiffness "
+                f"omega^2 - {name} = {w2 - kk:g} non-positive; it must be < {w2:g}"
+            )
+
+
 @dataclass(frozen=True)
 class ConstantGains:
     """Fixed gains: ``K_p``, ``K_q`` (position) and ``K_dp``, ``K_dq`` (velocity).
@@ -52,6 +228,7 @@ class ConstantGains:
     stiffness makes the mass statically unstable); this is checked by :func:`beamcart.simulate`.
     """
 
+    kind: ClassVar[str] = "constant"
     kp: float = 0.0
     kq: float = 0.0
     kdp: float = 0.0
@@ -60,22 +237,239 @@ class ConstantGains:
     def __post_init__(self) -> None:
         for name in ("kp", "kq", "kdp", "kdq"):
             object.__setattr__(
-                self, name, _check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
+                self, name, check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
             )
 
     def schedule(
         self, system: System, motion: Motion, t_end: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        for name, w2, kk in (
-            ("kp", system.omega_p**2, self.kp),
-            ("kq", system.omega_q**2, self.kq),
-        ):
-            if w2 - kk <= 0.0:
-                raise ValueError(
-                    f"controller.{name} = {kk:g} makes the effective stiffness "
-                    f"omega^2 - {name} = {w2 - kk:g} non-positive; it must be < {w2:g}"
-                )
+        """One constant piece ``(K_p, K_q)`` on ``[0, t_end]``.
+
+        Parameters
+        ----------
+        system : System
+            The plant (for the stiffness check).
+        motion : Motion
+            Unused.
+        t_end : float
+            End of the schedule.
+
+        Returns
+        -------
+        breaks, coeffs : numpy.ndarray
+        """
+        check_effective_stiffness(system, self.kp, self.kq)
         return np.array([0.0, max(t_end, 1.0)]), np.array([[[self.kp, self.kq]]])
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": "constant", "kp": self.kp, "kq": self.kq, "kdp": self.kdp, "kdq": self.kdq}
+        """Config form.
+
+        Returns
+        -------
+        dict
+        """
+        return config_dict(self)
+
+
+def tuning_grid(motion: Motion, t_end: float, dt: float) -> list[np.ndarray]:
+    """Per-piece time grids (pieces of the motion where s'' is smooth), spacing <= dt."""
+    edges = [b for b in motion.breaks if 0.0 <= b < t_end] + [min(t_end, motion.t_end)]
+    edges = sorted(set(edges))
+    grids = []
+    for a, b in itertools.pairwise(edges):
+        if b - a <= 0:
+            continue
+        n = max(4, math.ceil((b - a) / dt) + 1)
+        grids.append(np.linspace(a, b, n))
+    return grids
+
+
+@dataclass(frozen=True)
+class InternalResonanceController:
+    """Position gains that keep the mass tuned along the path, plus velocity damping (Fig. 3.7).
+
+    On a grid along the motion, ``omega_q*(t)`` and ``omega_p*(t) = 2 Omega_3(t)`` are computed
+    (:func:`tune`) and the gains ``K_q = omega_q^2 - omega_q*^2``, ``K_p = omega_p^2 - omega_p*^2``
+    are interpolated by C2 cubic splines, one per piece of the motion profile: the schedule is
+    smooth except where the prescribed acceleration itself jumps (e.g. at t1, t2 of a trapezoid),
+    so it adds no kinks for the adaptive integrator. After the motion ends, the gains hold.
+
+    Parameters
+    ----------
+    kdp, kdq : float
+        Velocity feedback gains (damping) on p and q, >= 0 for damping.
+    tuning : {"one_mode", "n_mode"}
+        Model used for the tuning (the thesis: one mode).
+    grid_dt : float
+        Largest spacing of the tuning grid (time units).
+    model : System, optional
+        The controller's own model of the system, from which it designs the schedule; default
+        (None): the simulated plant itself (a perfect model). A plant that differs from its model
+        (``System.stiffness_scale``, ``m``) is simulated by passing the plant to
+        :func:`beamcart.simulate` and the nominal system here.
+    """
+
+    kind: ClassVar[str] = "internal_resonance"
+    kdp: float = 0.0
+    kdq: float = 0.0
+    tuning: str = "one_mode"
+    grid_dt: float = 2.0
+    model: System | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("kdp", "kdq"):
+            object.__setattr__(
+                self, name, check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
+            )
+        if self.tuning not in MODELS:
+            raise ValueError(
+                f"controller.tuning = {self.tuning!r} is not one of {', '.join(MODELS)}"
+            )
+        object.__setattr__(
+            self, "grid_dt", check_real("controller.grid_dt", self.grid_dt, lo=1e-3, hi=1e4)
+        )
+        if self.model is not None and not isinstance(self.model, System):
+            raise ValueError(f"controller.model must be a beamcart.System, got {self.model!r}")
+
+    def design_model(self, plant: System) -> System:
+        """The system the targets are computed for: :attr:`model`, or the plant if None.
+
+        Parameters
+        ----------
+        plant : System
+            The simulated system.
+
+        Returns
+        -------
+        System
+        """
+        return plant if self.model is None else self.model
+
+    def targets(self, system: System, motion: Motion, t: np.ndarray) -> TuningCurve:
+        """The tuning curve (target omega_q*, omega_p*) of the design model at times ``t``.
+
+        Parameters
+        ----------
+        system : System
+            The plant (used only if :attr:`model` is None).
+        motion : Motion
+            Cart motion.
+        t : numpy.ndarray
+            Times.
+
+        Returns
+        -------
+        TuningCurve
+        """
+        return tuning_curve(self.design_model(system), motion, t, self.tuning)
+
+    def schedule(
+        self, system: System, motion: Motion, t_end: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Gain schedule ``(breaks, coeffs)`` of ``(K_p, K_q)(t)``; the targets are cached.
+
+        Parameters
+        ----------
+        system : System
+            The plant. The targets come from :attr:`model` (default: the plant itself); the
+            gains ``K = omega^2 - omega*^2`` use the design model's passive springs, which the
+            controller believes the plant has.
+        motion : Motion
+            Cart motion.
+        t_end : float
+            End of the schedule.
+
+        Returns
+        -------
+        breaks, coeffs : numpy.ndarray
+            Two-channel piecewise polynomial (:mod:`beamcart.piecewise`).
+
+        Notes
+        -----
+        The targets omega_q*(t), omega_p*(t) depend on m, n_modes, formulation, stiffness scale,
+        the tuning model, the motion and the grid, not on the passive springs or the velocity
+        gains, so a sweep over gains computes them once per process.
+        """
+        system = self.design_model(system)
+        key = (
+            system.m,
+            system.n_modes,
+            system.formulation,
+            system.stiffness_scale,
+            self.tuning,
+            self.grid_dt,
+            float(t_end),
+            motion.breaks.tobytes(),
+            motion.coeffs.tobytes(),
+        )
+        targets = cached_targets(key, system, motion, float(t_end), self.tuning, self.grid_dt)
+        return schedule_from_targets(system, targets, float(t_end))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Config form, with ``kind``; ``model`` (a dict) only when one is set.
+
+        Returns
+        -------
+        dict
+        """
+        return config_dict(self)
+
+
+_TARGET_CACHE: dict[tuple[Any, ...], Any] = {}
+_TARGET_CACHE_MAX = 64
+
+
+def cached_targets(
+    key: tuple[Any, ...], system: System, motion: Motion, t_end: float, tuning: str, grid_dt: float
+) -> Any:
+    """Tuning targets per motion piece ``[(grid, omega_p*, omega_q*)]`` and the rest value."""
+    hit = _TARGET_CACHE.get(key)
+    if hit is not None:
+        return hit
+    grids = tuning_grid(motion, t_end, grid_dt)
+    pieces = []
+    for g in grids:
+        cur = tuning_curve(system, motion, g, tuning)
+        pieces.append((g, cur.omega_p, cur.omega_q))
+    rest = None
+    if not grids or t_end > motion.t_end:
+        fin = tune(system, motion.position(motion.t_end if grids else 0.0), 0.0, 0.0, tuning)
+        rest = (fin.omega_p, fin.omega_q)
+    value = (pieces, rest)
+    if len(_TARGET_CACHE) >= _TARGET_CACHE_MAX:
+        _TARGET_CACHE.pop(next(iter(_TARGET_CACHE)))
+    _TARGET_CACHE[key] = value
+    return value
+
+
+def schedule_from_targets(
+    system: System, targets: Any, t_end: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Splines of K_p = omega_p^2 - omega_p*^2, K_q = omega_q^2 - omega_q*^2 per motion piece."""
+    pieces, rest = targets
+    wp2, wq2 = system.omega_p**2, system.omega_q**2
+    if not pieces:  # the cart never moves (e.g. Stationary): one constant tuning
+        const = [wp2 - rest[0] ** 2, wq2 - rest[1] ** 2]
+        return np.array([0.0, max(t_end, 1.0)]), np.array([[const]])
+    breaks: list[float] = []
+    coeffs: list[np.ndarray] = []
+    for g, wp_t, wq_t in pieces:
+        spl = CubicSpline(g, np.column_stack([wp2 - wp_t**2, wq2 - wq_t**2]), bc_type="not-a-knot")
+        # scipy: c[power (descending), piece, channel] -> ours: [piece, power ascending, channel]
+        coeffs.append(np.transpose(spl.c[::-1], (1, 0, 2)))
+        breaks.extend(g[:-1].tolist())
+    last = float(pieces[-1][0][-1])
+    breaks.append(last)
+    c = np.concatenate(coeffs, axis=0)
+    if rest is not None:  # cart at rest after the motion: hold the final values
+        tail = np.zeros((1, c.shape[1], 2))
+        tail[0, 0] = [wp2 - rest[0] ** 2, wq2 - rest[1] ** 2]
+        c = np.concatenate([c, tail], axis=0)
+        breaks.append(max(t_end, last + 1.0))
+    return np.asarray(breaks), np.ascontiguousarray(c)
+
+
+#: Controllers the config can build, by ``kind`` (sampled-data controllers are Python objects).
+CONTROLLERS: dict[str, type] = {
+    cls.kind: cls for cls in (ConstantGains, InternalResonanceController)
+}

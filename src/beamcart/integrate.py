@@ -1,52 +1,96 @@
-"""Embedded Runge-Kutta pairs as data, and the compiled adaptive loop (thesis sec. 1.4.2).
+"""Embedded Runge-Kutta pairs as data, the solver options, and the compiled adaptive loop.
 
-Two pairs are offered:
+Three pairs are offered (thesis sec. 1.4.2 uses the first):
 
 * ``RKF45`` -- the textbook Runge-Kutta-Fehlberg 4(5) pair (Fehlberg 1969; e.g. Burden & Faires,
   *Numerical Analysis*, sec. 5.5): the 4th-order solution is propagated and the 5th-order one only
   estimates the error (no local extrapolation). Dense output: cubic Hermite.
 * ``DOP853`` -- Dormand-Prince 8(5,3) (Hairer, Norsett & Wanner, *Solving ODEs I*, II.10), with
-  its 7th-order dense output. The coefficients are SciPy's (``scipy.integrate._ivp``).
+  its 7th-order dense output (three extra stages). Coefficients: SciPy's.
+* ``RK45`` -- Dormand-Prince 5(4) with its quartic dense output (Shampine 1986). Coefficients:
+  SciPy's. It needs no code of its own in the loop: it is the proof that a pair is data.
 
-Step-size control is SciPy's ``RungeKutta`` controller, reproduced exactly in the compiled loop
-(:func:`_rk_run`): RMS error norm with scale ``atol + rtol max(|y_n|, |y_n+1|)``, factor
-``0.9 err^(-1/(q+1))`` clipped to ``[0.2, 10]``, no growth right after a rejection, SciPy's
-initial-step heuristic and ``min_step = 10 ulp(t)``. Both backends therefore take the same step
-sequence up to rounding.
+A :class:`Tableau` holds everything method-specific: stages, weights, error weights, the error
+exponent and the dense-output polynomial. The compiled loop (:func:`rk_run`) reads only the
+tableau's arrays (:meth:`Tableau.loop_arrays`), so adding a pair needs no change to the loop.
+
+Step-size control is SciPy's ``RungeKutta`` controller, reproduced exactly: RMS error norm with
+scale ``atol + rtol max(|y_n|, |y_n+1|)``, factor ``0.9 err^(-1/(q+1))`` clipped to ``[0.2, 10]``,
+no growth right after a rejection, SciPy's initial-step heuristic and ``min_step = 10 ulp(t)``.
+Both backends therefore take the same step sequence up to rounding.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from fractions import Fraction as Fr
 from functools import cache
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 from scipy.integrate._ivp import dop853_coefficients as _dop
+from scipy.integrate._ivp.rk import RK45 as _SciPyRK45
 from scipy.integrate._ivp.rk import RungeKutta
 
-from .model import STATUS_OK, _rhs_into
+from .model import STATUS_OK, rhs_into
+from .params import check_real
 
-__all__ = ["DOP853", "METHODS", "RKF45", "Tableau"]
+__all__ = [
+    "BACKENDS",
+    "DOP853",
+    "METHODS",
+    "RK45",
+    "RKF45",
+    "TABLEAUX",
+    "LoopOptions",
+    "LoopTableau",
+    "LoopWork",
+    "SolverOptions",
+    "Tableau",
+    "rk_run",
+    "scipy_solver_class",
+]
+
+#: error-estimate kinds of :attr:`Tableau.error_kind`
+ERROR_RMS = 0  # SciPy's RungeKutta: err = rms(h E.K / scale)
+ERROR_DOP853 = 1  # Hairer's combined 5th/3rd-order estimate (E = E5, E2 = E3)
+_ERROR_KINDS = {"rms": ERROR_RMS, "dop853": ERROR_DOP853}
 
 
 @dataclass(frozen=True, eq=False)
 class Tableau:
-    """An explicit embedded Runge-Kutta pair.
+    """An explicit embedded Runge-Kutta pair with its error estimate and dense output.
 
-    Attributes
+    Parameters
     ----------
     name : str
+        Method name.
     c, A, b : numpy.ndarray
-        Butcher coefficients of the propagated solution (``A`` strictly lower triangular).
+        Butcher coefficients of the propagated solution (``s`` stages, ``A`` strictly lower
+        triangular).
     b_err : numpy.ndarray
-        Weights of the embedded solution used only for the error estimate.
+        Weights of the embedded solution that only estimates the error: ``s`` of them, or
+        ``s + 1`` when it also uses ``f(t + h, y_new)`` (first same as last, as RK45).
     order : int
-        Order of the propagated solution.
+        Order of the propagated solution (checked against the rooted-tree conditions).
     error_order : int
-        ``q`` in the step-size exponent ``-1/(q+1)`` (order of the error estimate).
+        ``q`` in the step-size exponent ``-1/(q+1)``.
+    dense_P : numpy.ndarray, optional
+        Dense output in the power basis: ``y(t + x h) = y + h sum_r x^(r+1) sum_j P[j, r] K_j``
+        over all stages ``j`` (the ``s`` stages, ``f(t+h, y_new)`` as stage ``s``, then any
+        extra dense stages). Default: the cubic Hermite interpolant through ``y``, ``f`` at both
+        ends of the step.
+    extra_c, extra_A : numpy.ndarray
+        Extra stages evaluated only for steps that contain output samples (rows of the full
+        ``A`` of length ``s + 1 + extra``); empty by default.
+    error_kind : {"rms", "dop853"}
+        How the error weights combine: ``"rms"`` uses ``E = b - b_err`` (with a zero weight on
+        stage ``s``); ``"dop853"`` uses Hairer's combination of ``error_weights`` (5th order) and
+        ``error_weights2`` (3rd order).
+    error_weights, error_weights2 : numpy.ndarray, optional
+        Override ``E`` (length ``s + 1``), and the second estimate for ``"dop853"``.
     """
 
     name: str
@@ -56,33 +100,152 @@ class Tableau:
     b_err: np.ndarray
     order: int
     error_order: int
+    dense_P: np.ndarray | None = None
+    extra_c: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    extra_A: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    error_kind: str = "rms"
+    error_weights: np.ndarray | None = None
+    error_weights2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         s = self.b.size
-        if self.A.shape != (s, s) or self.c.size != s or self.b_err.size != s:
+        if self.A.shape != (s, s) or self.c.size != s or self.b_err.size not in (s, s + 1):
             raise ValueError(f"{self.name}: inconsistent tableau shapes")
         if np.any(np.triu(self.A) != 0):
             raise ValueError(f"{self.name}: A must be strictly lower triangular (explicit method)")
         if not np.allclose(self.A.sum(axis=1), self.c, atol=1e-14):
             raise ValueError(f"{self.name}: row sums of A must equal c")
+        for w, what in ((self.b, "b"), (self.b_err, "b_err")):
+            if abs(w.sum() - 1.0) > 1e-14:
+                raise ValueError(f"{self.name}: the weights {what} must sum to 1")
+        if self.error_kind not in _ERROR_KINDS:
+            raise ValueError(f"{self.name}: error_kind {self.error_kind!r} is not rms or dop853")
+        if self.dense_P is None:
+            object.__setattr__(self, "dense_P", _hermite_P(self.b))
+        assert self.dense_P is not None
+        total = s + 1 + self.extra_c.size
+        if self.extra_A.size and self.extra_A.shape != (self.extra_c.size, total):
+            raise ValueError(f"{self.name}: extra_A must have shape (extra stages, {total})")
+        if self.dense_P.ndim != 2 or self.dense_P.shape[0] != total:
+            raise ValueError(f"{self.name}: dense_P must have {total} rows (one per stage)")
+        # the dense output must end at y_new: sum_r P[j, r] = b_j (and 0 for later stages)
+        end = self.dense_P.sum(axis=1)
+        if not np.allclose(end[:s], self.b, atol=1e-12) or not np.allclose(end[s:], 0, atol=1e-12):
+            raise ValueError(f"{self.name}: dense output does not reproduce y_new at x = 1")
+        worst = max(self.order_residuals(self.b, self.order).values())
+        if worst > 1e-12:
+            raise ValueError(
+                f"{self.name}: b fails the order-{self.order} conditions ({worst:.1e})"
+            )
 
     @property
     def stages(self) -> int:
+        """Number of stages ``s`` of one step (without the FSAL and dense-output stages)."""
         return int(self.b.size)
 
     def order_residuals(self, weights: np.ndarray, max_order: int) -> dict[int, float]:
-        """Largest ``|b . Phi(t) - 1/gamma(t)|`` over rooted trees ``t`` of each order."""
+        """Largest ``|w . Phi(t) - 1/gamma(t)|`` over the rooted trees ``t`` of each order.
+
+        Parameters
+        ----------
+        weights : numpy.ndarray
+            Quadrature weights (``b`` or ``b_err``).
+        max_order : int
+            Highest order checked.
+
+        Returns
+        -------
+        dict
+            Order -> largest residual (0 up to rounding for the orders the weights have).
+        """
         return {
             p: max(
                 abs(float(weights @ phi) - 1.0 / gam)
-                for phi, gam in (_elementary(tree, self.A) for tree in _trees(p))
+                for phi, gam in (_elementary(tree, self.A) for tree in rooted_trees(p))
             )
             for p in range(1, max_order + 1)
         }
 
+    def loop_arrays(self) -> LoopTableau:
+        """The arrays the compiled loop reads (:class:`LoopTableau`).
+
+        Returns
+        -------
+        LoopTableau
+        """
+        return _loop_arrays(self)
+
+
+class LoopTableau(NamedTuple):
+    """A :class:`Tableau` as the compiled loop reads it.
+
+    Attributes
+    ----------
+    A : numpy.ndarray
+        Full stage matrix, ``(S, S)`` with ``S = s + 1 + extra``.
+    b : numpy.ndarray
+        Propagation weights, ``(s,)``.
+    c : numpy.ndarray
+        Stage times, ``(S,)``.
+    e1, e2 : numpy.ndarray
+        Error weights over the first ``s + 1`` stages.
+    P : numpy.ndarray
+        Dense output, ``(S, degree)``.
+    n_stages : int
+        ``s``.
+    error_kind : int
+        ``ERROR_RMS`` or ``ERROR_DOP853``.
+    error_exponent : float
+        ``-1 / (error_order + 1)``.
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    P: np.ndarray
+    n_stages: int
+    error_kind: int
+    error_exponent: float
+
+
+_LOOP_CACHE: dict[int, LoopTableau] = {}
+
+
+def _loop_arrays(tab: Tableau) -> LoopTableau:
+    hit = _LOOP_CACHE.get(id(tab))
+    if hit is not None:
+        return hit
+    s = tab.stages
+    total = s + 1 + tab.extra_c.size
+    A = np.zeros((total, total))
+    A[:s, :s] = tab.A
+    if tab.extra_c.size:
+        A[s + 1 :, :] = tab.extra_A
+    c = np.concatenate([tab.c, [1.0], tab.extra_c])
+    if tab.error_weights is not None:
+        e1 = np.asarray(tab.error_weights, dtype=float)
+    else:
+        e1 = np.append(tab.b, 0.0) - np.pad(tab.b_err, (0, s + 1 - tab.b_err.size))
+    e2 = np.zeros(s + 1) if tab.error_weights2 is None else np.asarray(tab.error_weights2, float)
+    out = LoopTableau(
+        A=np.ascontiguousarray(A),
+        b=np.ascontiguousarray(tab.b),
+        c=np.ascontiguousarray(c),
+        e1=np.ascontiguousarray(e1),
+        e2=np.ascontiguousarray(e2),
+        P=np.ascontiguousarray(tab.dense_P, dtype=float),
+        n_stages=s,
+        error_kind=_ERROR_KINDS[tab.error_kind],
+        error_exponent=-1.0 / (tab.error_order + 1),
+    )
+    _LOOP_CACHE[id(tab)] = out
+    return out
+
 
 @cache
-def _trees(order: int) -> tuple[tuple, ...]:
+def rooted_trees(order: int) -> tuple[tuple, ...]:
     """All rooted trees with ``order`` nodes, as sorted tuples of child subtrees."""
     if order == 1:
         return ((),)
@@ -94,7 +257,7 @@ def _trees(order: int) -> tuple[tuple, ...]:
             return [()]
         res = []
         for size in range(1, n + 1):
-            for t in _trees(size):
+            for t in rooted_trees(size):
                 key = (size, t)
                 if max_tree is not None and key > max_tree:
                     continue
@@ -125,6 +288,17 @@ def _size(tree: tuple) -> int:
     return 1 + sum(_size(c) for c in tree)
 
 
+def _hermite_P(b: np.ndarray) -> np.ndarray:
+    """Cubic Hermite dense output through y, f at both ends, in the power basis of the loop."""
+    s = b.size
+    P = np.zeros((s + 1, 3))
+    P[:s, 1] = 3.0 * b
+    P[:s, 2] = -2.0 * b
+    P[0] += [1.0, -2.0, 1.0]
+    P[s] += [0.0, -1.0, 1.0]
+    return P
+
+
 def _fehlberg() -> Tableau:
     c: list[Fr | int] = [0, Fr(1, 4), Fr(3, 8), Fr(12, 13), 1, Fr(1, 2)]
     A: list[list[Fr | int]] = [
@@ -140,39 +314,93 @@ def _fehlberg() -> Tableau:
     Am = np.zeros((6, 6))
     for i, row in enumerate(A):
         Am[i, : len(row)] = [float(x) for x in row]
+    b = np.array([float(x) for x in b4])
     return Tableau(
         "RKF45",
         np.array([float(x) for x in c]),
         Am,
-        np.array([float(x) for x in b4]),
+        b,
         np.array([float(x) for x in b5]),
         order=4,
         error_order=4,
     )
 
 
+def _dop853_dense_P() -> np.ndarray:
+    """DOP853's dense output (SciPy's nested form in x and 1 - x) in the power basis.
+
+    SciPy evaluates ``y_old + F0 x + F1 x(1-x) + F2 x^2(1-x) + F3 x^2(1-x)^2 + F4 x^3(1-x)^2
+    + F5 x^3(1-x)^3 + F6 x^4(1-x)^3`` with ``F0 = dy``, ``F1 = h K_0 - dy``,
+    ``F2 = 2 dy - h (K_12 + K_0)``, ``F3.. = h D K``, ``dy = h b.K``: each ``F_r`` is ``h G_r.K``.
+    """
+    s, total = _dop.N_STAGES, _dop.A.shape[0]
+    b = np.zeros(total)
+    b[:s] = _dop.B
+    e0 = np.zeros(total)
+    e0[0] = 1.0
+    es = np.zeros(total)
+    es[s] = 1.0
+    G = [b, e0 - b, 2.0 * b - e0 - es, *np.asarray(_dop.D, dtype=float)]
+    powers = [(1, 0), (1, 1), (2, 1), (2, 2), (3, 2), (3, 3), (4, 3)]  # x^a (1-x)^c
+    P = np.zeros((total, 7))
+    for g, (a, cpow) in zip(G, powers, strict=True):
+        poly = np.polynomial.polynomial.polymul(
+            np.eye(a + 1)[a], np.polynomial.polynomial.polypow([1.0, -1.0], cpow)
+        )
+        for p_, coef in enumerate(poly):
+            if p_ >= 1 and coef != 0.0:
+                P[:, p_ - 1] += coef * g
+    return P
+
+
 def _dormand_prince_853() -> Tableau:
     s = _dop.N_STAGES
-    # the 5th-order embedded weights: b - E5 (SciPy stores the difference)
     return Tableau(
         "DOP853",
         _dop.C[:s].copy(),
         _dop.A[:s, :s].copy(),
         _dop.B.copy(),
-        _dop.B - _dop.E5[:s],
+        _dop.B - _dop.E5[:s],  # the 5th-order embedded weights (SciPy stores b - b5)
         order=8,
         error_order=7,
+        dense_P=_dop853_dense_P(),
+        extra_c=_dop.C[s + 1 :].copy(),
+        extra_A=_dop.A[s + 1 :, :].copy(),
+        error_kind="dop853",
+        error_weights=np.asarray(_dop.E5, dtype=float),
+        error_weights2=np.asarray(_dop.E3, dtype=float),
+    )
+
+
+def _dormand_prince_54() -> Tableau:
+    r = _SciPyRK45
+    b = np.asarray(r.B, dtype=float)
+    E = np.asarray(r.E, dtype=float)  # SciPy: b_hat - b over the 7 stages (incl. FSAL)
+    return Tableau(
+        "RK45",
+        np.asarray(r.C, dtype=float),
+        np.pad(np.asarray(r.A, dtype=float), ((0, 0), (0, 1)))[:, :6],
+        b,
+        np.append(b, 0.0) - E,
+        order=5,
+        error_order=4,
+        dense_P=np.asarray(r.P, dtype=float),
+        error_weights=E,
     )
 
 
 RKF45 = _fehlberg()
 DOP853 = _dormand_prince_853()
-#: Methods by name; ``"RK45"`` (Dormand-Prince 5(4)) is accepted by the SciPy backend only.
-METHODS = ("DOP853", "RKF45", "RK45")
+RK45 = _dormand_prince_54()
+#: The embedded pairs by name: every one runs on both backends.
+TABLEAUX: dict[str, Tableau] = {t.name: t for t in (DOP853, RKF45, RK45)}
+METHODS = tuple(TABLEAUX)
+#: ``"fast"``: the compiled loop (:func:`rk_run`); ``"scipy"``: SciPy's own stepper, the reference.
+BACKENDS = ("fast", "scipy")
 
 
 class SciPyRKF45(RungeKutta):
-    """The Fehlberg 4(5) pair as a ``scipy.integrate.solve_ivp`` method (cubic Hermite dense)."""
+    """The Fehlberg 4(5) pair as a ``scipy.integrate`` solver (cubic Hermite dense output)."""
 
     order = 4
     error_estimator_order = 4
@@ -181,26 +409,107 @@ class SciPyRKF45(RungeKutta):
     A = RKF45.A
     B = RKF45.b
     E = np.append(RKF45.b - RKF45.b_err, 0.0)
-    # cubic Hermite through y_old, f_old, y_new, f_new; columns multiply x, x^2, x^3
-    P = np.zeros((7, 3))
-    P[:6, 1] = 3.0 * RKF45.b
-    P[:6, 2] = -2.0 * RKF45.b
-    P[0] += [1.0, -2.0, 1.0]
-    P[6] += [0.0, -1.0, 1.0]
+    P = RKF45.dense_P
 
 
-def scipy_method(name: str) -> str | type:
-    """The ``method`` argument of ``solve_ivp`` for a beamcart method name."""
-    if name == "RKF45":
-        return SciPyRKF45
-    if name in ("DOP853", "RK45"):
-        return name
-    raise ValueError(f"method = {name!r} is not one of {', '.join(METHODS)}")
+def scipy_solver_class(name: str) -> type:
+    """The ``scipy.integrate`` ``OdeSolver`` class of a beamcart method.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`METHODS`.
+
+    Returns
+    -------
+    type
+        ``scipy.integrate.DOP853``, ``scipy.integrate.RK45`` or :class:`SciPyRKF45`.
+    """
+    from scipy.integrate import DOP853 as _D
+    from scipy.integrate import RK45 as _R
+
+    classes: dict[str, type] = {"DOP853": _D, "RK45": _R, "RKF45": SciPyRKF45}
+    if name not in classes:
+        raise ValueError(f"method = {name!r} is not one of {', '.join(METHODS)}")
+    return classes[name]
+
+
+#: default step budget of one run
+MAX_STEPS = 10_000_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolverOptions:
+    """How to integrate: the one definition of every solver setting and its default.
+
+    Parameters
+    ----------
+    method : {"DOP853", "RKF45", "RK45"}
+        Embedded Runge-Kutta pair (:data:`TABLEAUX`).
+    backend : {"fast", "scipy"}
+        Compiled loop or SciPy's stepper (the reference).
+    rtol, atol : float
+        Relative and absolute local error tolerances (SciPy's meaning).
+    sample_dt : float
+        Spacing of the output samples (dense output; steps are chosen adaptively).
+    max_step : float
+        Largest step allowed (default: unbounded).
+    max_steps : int
+        Step budget of one run; it stops, incomplete and with a message, when spent.
+    t_end : float or None
+        Final time; None: the end of the motion profile (100 for a cart at rest).
+    """
+
+    method: str = "DOP853"
+    backend: str = "fast"
+    rtol: float = 1e-8
+    atol: float = 1e-11
+    sample_dt: float = 0.01
+    max_step: float = math.inf
+    max_steps: int = MAX_STEPS
+    t_end: float | None = None
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if self.method not in TABLEAUX:
+            raise ValueError(f"method = {self.method!r} is not one of {', '.join(METHODS)}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend = {self.backend!r} is not one of {', '.join(BACKENDS)}")
+        set_(self, "rtol", check_real("rtol", self.rtol, lo=1e-14, hi=0.1))
+        set_(self, "atol", check_real("atol", self.atol, lo=1e-300, hi=1.0))
+        set_(self, "sample_dt", check_real("sample_dt", self.sample_dt, lo=0.0, lo_open=True))
+        ms = self.max_step
+        if not (isinstance(ms, int | float) and not isinstance(ms, bool) and math.isinf(ms)):
+            set_(self, "max_step", check_real("max_step", ms, lo=0.0, lo_open=True))
+        elif ms < 0:
+            raise ValueError("max_step must be > 0")
+        n = self.max_steps
+        if isinstance(n, np.integer):
+            n = int(n)
+            set_(self, "max_steps", n)
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 10**12:
+            raise ValueError(f"max_steps = {n!r} must be a positive integer (at most 1e12)")
+        if self.t_end is not None:
+            set_(self, "t_end", check_real("t_end", self.t_end, lo=0.0, lo_open=True, hi=1e7))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Config form (``[solver]``): every field, except an unset ``t_end``/``max_step``.
+
+        Returns
+        -------
+        dict
+        """
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        if d["t_end"] is None:
+            del d["t_end"]
+        if math.isinf(d["max_step"]):
+            del d["max_step"]
+        return d
 
 
 # ----------------------------------------------------------------------------- compiled loop
 
-# result codes of _rk_run
+# result codes of rk_run
 RUN_PAUSED = 0  # passed t_pause; call again to continue
 RUN_DONE = 1
 RUN_STEP_TOO_SMALL = -1
@@ -209,33 +518,80 @@ RUN_SINGULAR = -3
 RUN_DIVERGED = -4
 RUN_MAX_STEPS = -5
 
-METHOD_IDS = {"DOP853": 0, "RKF45": 1}
 
-_D853 = np.ascontiguousarray(_dop.D, dtype=float)  # (4, 16) dense-output coefficients
-_A_EXT = np.ascontiguousarray(_dop.A, dtype=float)  # (16, 16) incl. the 3 extra stages
-_C_EXT = np.ascontiguousarray(_dop.C, dtype=float)
-_E3 = np.ascontiguousarray(_dop.E3, dtype=float)
-_E5 = np.ascontiguousarray(_dop.E5, dtype=float)
-_E_RKF = np.ascontiguousarray(np.append(RKF45.b - RKF45.b_err, 0.0))
+class LoopOptions(NamedTuple):
+    """Scalars of one compiled run.
+
+    Attributes
+    ----------
+    rtol, atol, max_step : float
+        As :class:`SolverOptions`.
+    h_floor : float
+        Smallest step allowed besides SciPy's 10 ulp of t.
+    y_limit : float
+        A state component beyond this stops the run as diverged.
+    max_steps : int
+        Step budget.
+    """
+
+    rtol: float
+    atol: float
+    max_step: float
+    h_floor: float
+    y_limit: float
+    max_steps: int
 
 
-def tableau_arrays(method: str) -> tuple[np.ndarray, ...]:
-    """Arrays the compiled loop takes for ``method``: A, B, C (extended), E, E3, E5, D."""
-    if method == "DOP853":
-        return (_A_EXT, DOP853.b, _C_EXT, _E5, _E3, _E5, _D853)
-    if method == "RKF45":
-        A = np.zeros((7, 7))
-        A[:6, :6] = RKF45.A
-        C = np.append(RKF45.c, 1.0)
-        return (A, RKF45.b.copy(), C, _E_RKF, _E_RKF, _E_RKF, np.zeros((1, 1)))
-    raise ValueError(f"method = {method!r} is not available in the fast backend (DOP853, RKF45)")
+class LoopWork(NamedTuple):
+    """Scratch arrays of the compiled loop for a state of size ``n`` and ``S`` stages.
+
+    Attributes
+    ----------
+    K : numpy.ndarray
+        Stage derivatives ``(S, n)``.
+    ytmp, ynew, fnew, scale : numpy.ndarray
+        ``(n,)`` each.
+    Q : numpy.ndarray
+        Dense-output coefficients of the current step ``(degree, n)``.
+    """
+
+    K: np.ndarray
+    ytmp: np.ndarray
+    ynew: np.ndarray
+    fnew: np.ndarray
+    scale: np.ndarray
+    Q: np.ndarray
+
+    @classmethod
+    def for_tableau(cls, tab: LoopTableau, n: int) -> LoopWork:
+        """Allocate for ``tab`` and a state of size ``n``.
+
+        Parameters
+        ----------
+        tab : LoopTableau
+            The method.
+        n : int
+            State size.
+
+        Returns
+        -------
+        LoopWork
+        """
+        return cls(
+            K=np.zeros((tab.A.shape[0], n)),
+            ytmp=np.zeros(n),
+            ynew=np.zeros(n),
+            fnew=np.zeros(n),
+            scale=np.zeros(n),
+            Q=np.zeros((tab.P.shape[1], n)),
+        )
 
 
 @njit(cache=True)
-def _initial_step(t0, y0, f0, t_bound, max_step, q, rtol, atol, y1, f1, args, work) -> float:
+def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work) -> float:
     """SciPy's ``select_initial_step`` (Hairer's heuristic), same arithmetic."""
-    par, k, mb, mc, gb, gc = args
-    wM, wf, wph, wev, wgv = work
+    rtol = opts.rtol
+    atol = opts.atol
     n = y0.size
     interval = abs(t_bound - t0)
     if interval == 0.0:
@@ -252,7 +608,7 @@ def _initial_step(t0, y0, f0, t_bound, max_step, q, rtol, atol, y1, f1, args, wo
     h0 = min(h0, interval)
     for i in range(n):
         y1[i] = y0[i] + h0 * f0[i]
-    _rhs_into(t0 + h0, y1, f1, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv)
+    rhs_into(t0 + h0, y1, f1, data, work)
     d2 = 0.0
     for i in range(n):
         sc = atol + abs(y0[i]) * rtol
@@ -262,90 +618,98 @@ def _initial_step(t0, y0, f0, t_bound, max_step, q, rtol, atol, y1, f1, args, wo
         h1 = max(1e-6, h0 * 1e-3)
     else:
         h1 = (0.01 / max(d1, d2)) ** (1.0 / (q + 1))
-    return min(100.0 * h0, h1, interval, max_step)
+    return min(100.0 * h0, h1, interval, opts.max_step)
 
 
 @njit(cache=True)
-def _rk_run(
-    method_id,
-    A,
-    B,
-    C,
-    E,
-    E3,
-    E5,
-    D,
-    state,
-    y,
-    f,
-    t_bound,
-    t_pause,
-    rtol,
-    atol,
-    max_step,
-    t_out,
-    y_out,
-    counters,
-    args,
-    work,
-    K,
-    ytmp,
-    ynew,
-    fnew,
-    scale,
-    Fw,
-    h_floor,
-    y_limit,
-    max_steps,
-):
+def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_out, counters):
     """Advance the solution from ``state[0]`` with step ``state[1]`` (0 = choose one).
 
-    Stops after the first accepted step that passes ``t_pause`` (returns ``RUN_PAUSED``), at
-    ``t_bound`` (``RUN_DONE``) or on failure (negative codes). Samples at the times ``t_out``
-    are written into ``y_out`` as they are passed; ``counters = [next sample, steps, rhs
-    evaluations, rejected steps]``. ``y``, ``f`` and ``state`` hold the solution to resume from.
+    Parameters
+    ----------
+    tab : LoopTableau
+        The method (everything method-specific is read from it).
+    opts : LoopOptions
+        Tolerances and guards.
+    data, work : KernelData, Workspace
+        The model (:mod:`beamcart.model`).
+    lw : LoopWork
+        Scratch space.
+    state : numpy.ndarray
+        ``[t, h]``, updated.
+    y, f : numpy.ndarray
+        State at ``t`` and its derivative, updated.
+    t_bound : float
+        No step crosses it; the run returns ``RUN_DONE`` there.
+    t_pause : float
+        The run returns ``RUN_PAUSED`` after the first accepted step past it.
+    t_out, y_out : numpy.ndarray
+        Sample times and the samples, written as they are passed.
+    counters : numpy.ndarray
+        ``[next sample, steps, rhs evaluations, rejected steps]``, updated.
 
-    Guards beyond SciPy's: the step may not fall below ``h_floor`` (besides 10 ulp of t), a state
-    component above ``y_limit`` stops the run as diverged, and so do ``max_steps`` steps.
+    Returns
+    -------
+    int
+        ``RUN_DONE``, ``RUN_PAUSED`` or a negative failure code.
+
+    Notes
+    -----
+    A stage whose mass matrix is not positive definite rejects the step (it shrinks, as for a
+    non-finite error); the run stops with ``RUN_SINGULAR`` only when the step reaches its floor.
     """
-    par, k, mb, mc, gb, gc = args
-    wM, wf, wph, wev, wgv = work
+    A = tab.A
+    C = tab.c
+    B = tab.b
+    P = tab.P
+    K = lw.K
+    ytmp = lw.ytmp
+    ynew = lw.ynew
+    fnew = lw.fnew
+    scale = lw.scale
+    Q = lw.Q
+    rtol = opts.rtol
+    atol = opts.atol
     n = y.size
-    n_stages = B.size
-    q = 7 if method_id == 0 else 4
-    err_exp = -1.0 / (q + 1)
+    n_stages = tab.n_stages
+    n_total = A.shape[0]
+    degree = P.shape[1]
+    err_exp = tab.error_exponent
     t = state[0]
     h_abs = state[1]
     if h_abs <= 0.0:
-        h_abs = _initial_step(t, y, f, t_bound, max_step, q, rtol, atol, ytmp, fnew, args, work)
+        q = -1.0 / err_exp - 1.0
+        h_abs = _initial_step(t, y, f, t_bound, q, opts, ytmp, fnew, data, work)
         counters[2] += 1
     while True:
         if t >= t_bound:
             state[0] = t
             state[1] = h_abs
             return RUN_DONE
-        min_step = max(10.0 * abs(np.nextafter(t, np.inf) - t), h_floor)
-        if counters[1] >= max_steps:
+        min_step = max(10.0 * abs(np.nextafter(t, np.inf) - t), opts.h_floor)
+        if counters[1] >= opts.max_steps:
             state[0] = t
             state[1] = h_abs
             return RUN_MAX_STEPS
-        h_abs = min(h_abs, max_step)
+        h_abs = min(h_abs, opts.max_step)
         h_abs = max(h_abs, min_step)
         accepted = False
         rejected = False
         h = 0.0
         t_new = t
+        singular = False
         while not accepted:
             if h_abs < min_step:
                 state[0] = t
                 state[1] = h_abs
-                return RUN_STEP_TOO_SMALL
+                return RUN_SINGULAR if singular else RUN_STEP_TOO_SMALL
             t_new = t + h_abs
             if t_new > t_bound:
                 t_new = t_bound
             h = t_new - t
             h_abs = abs(h)
             # stages
+            st = STATUS_OK
             for i in range(n):
                 K[0, i] = f[i]
             for s in range(1, n_stages):
@@ -354,56 +718,31 @@ def _rk_run(
                     for j in range(s):
                         acc += A[s, j] * K[j, i]
                     ytmp[i] = y[i] + h * acc
-                st = _rhs_into(
-                    t + C[s] * h, ytmp, K[s], par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv
-                )
+                st = rhs_into(t + C[s] * h, ytmp, K[s], data, work)
                 if st != STATUS_OK:
-                    state[0] = t
-                    state[1] = h_abs
-                    return RUN_SINGULAR
-            for i in range(n):
-                acc = 0.0
-                for j in range(n_stages):
-                    acc += B[j] * K[j, i]
-                ynew[i] = y[i] + h * acc
-            st = _rhs_into(t_new, ynew, fnew, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv)
+                    break
+            if st == STATUS_OK:
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(n_stages):
+                        acc += B[j] * K[j, i]
+                    ynew[i] = y[i] + h * acc
+                st = rhs_into(t_new, ynew, fnew, data, work)
             counters[2] += n_stages
+            err = np.inf
             if st != STATUS_OK:
-                state[0] = t
-                state[1] = h_abs
-                return RUN_SINGULAR
-            for i in range(n):
-                K[n_stages, i] = fnew[i]
-            finite = True
-            for i in range(n):
-                if not (math.isfinite(ynew[i]) and math.isfinite(fnew[i])):
-                    finite = False
-                scale[i] = atol + max(abs(y[i]), abs(ynew[i])) * rtol
-            if not finite:
-                err = np.inf
-            elif method_id == 0:  # DOP853's combined 5th/3rd-order estimate
-                e5 = 0.0
-                e3 = 0.0
-                for i in range(n):
-                    a5 = 0.0
-                    a3 = 0.0
-                    for j in range(n_stages + 1):
-                        a5 += E5[j] * K[j, i]
-                        a3 += E3[j] * K[j, i]
-                    e5 += (a5 / scale[i]) ** 2
-                    e3 += (a3 / scale[i]) ** 2
-                if e5 == 0.0 and e3 == 0.0:
-                    err = 0.0
-                else:
-                    err = h_abs * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+                singular = True
             else:
-                e = 0.0
+                singular = False
                 for i in range(n):
-                    a = 0.0
-                    for j in range(n_stages + 1):
-                        a += E[j] * K[j, i]
-                    e += (h * a / scale[i]) ** 2
-                err = math.sqrt(e / n)
+                    K[n_stages, i] = fnew[i]
+                finite = True
+                for i in range(n):
+                    if not (math.isfinite(ynew[i]) and math.isfinite(fnew[i])):
+                        finite = False
+                    scale[i] = atol + max(abs(y[i]), abs(ynew[i])) * rtol
+                if finite:
+                    err = _error_norm(tab, K, scale, h, n)
             if err < 1.0:
                 factor = 10.0 if err == 0.0 else min(10.0, 0.9 * err**err_exp)
                 if rejected:
@@ -415,8 +754,8 @@ def _rk_run(
                     if h_abs <= min_step * 1.0000001:
                         state[0] = t
                         state[1] = h_abs
-                        return RUN_NONFINITE
-                    h_abs *= 0.2
+                        return RUN_SINGULAR if singular else RUN_NONFINITE
+                    h_abs = max(h_abs * 0.2, min_step)
                 else:
                     h_abs *= max(0.2, 0.9 * err**err_exp)
                 rejected = True
@@ -424,48 +763,27 @@ def _rk_run(
         # dense output for the samples inside (t, t_new]
         i_out = counters[0]
         if i_out < t_out.size and t_out[i_out] <= t_new:
-            if method_id == 0:
-                for s in range(n_stages + 1, 16):
-                    for i in range(n):
-                        acc = 0.0
-                        for j in range(s):
-                            acc += A[s, j] * K[j, i]
-                        ytmp[i] = y[i] + h * acc
-                    _rhs_into(
-                        t + C[s] * h, ytmp, K[s], par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv
-                    )
-                counters[2] += 3
-                for i in range(n):  # interpolant coefficients, once per step
-                    dy = ynew[i] - y[i]
-                    Fw[0, i] = dy
-                    Fw[1, i] = h * K[0, i] - dy
-                    Fw[2, i] = 2.0 * dy - h * (fnew[i] + K[0, i])
-                    for r in range(4):
-                        acc = 0.0
-                        for j in range(16):
-                            acc += D[r, j] * K[j, i]
-                        Fw[3 + r, i] = h * acc
+            for s in range(n_stages + 1, n_total):  # extra stages of the interpolant
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += A[s, j] * K[j, i]
+                    ytmp[i] = y[i] + h * acc
+                rhs_into(t + C[s] * h, ytmp, K[s], data, work)
+            counters[2] += n_total - n_stages - 1
+            for r in range(degree):  # interpolant coefficients, once per step
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(n_total):
+                        acc += P[j, r] * K[j, i]
+                    Q[r, i] = acc
             while i_out < t_out.size and t_out[i_out] <= t_new:
                 x = (t_out[i_out] - t) / h
                 for i in range(n):
-                    if method_id == 0:
-                        # SciPy's nested evaluation over reversed F, alternating x and 1 - x
-                        v = 0.0
-                        for r in range(6, -1, -1):
-                            v += Fw[r, i]
-                            if (6 - r) % 2 == 0:
-                                v *= x
-                            else:
-                                v *= 1.0 - x
-                        y_out[i_out, i] = y[i] + v
-                    else:  # cubic Hermite
-                        h00 = (1.0 + 2.0 * x) * (1.0 - x) ** 2
-                        h10 = x * (1.0 - x) ** 2
-                        h01 = x * x * (3.0 - 2.0 * x)
-                        h11 = x * x * (x - 1.0)
-                        y_out[i_out, i] = (
-                            h00 * y[i] + h10 * h * K[0, i] + h01 * ynew[i] + h11 * h * fnew[i]
-                        )
+                    v = Q[degree - 1, i]
+                    for r in range(degree - 2, -1, -1):
+                        v = v * x + Q[r, i]
+                    y_out[i_out, i] = y[i] + h * v * x
                 i_out += 1
             counters[0] = i_out
         t = t_new
@@ -473,7 +791,7 @@ def _rk_run(
         for i in range(n):
             y[i] = ynew[i]
             f[i] = fnew[i]
-            if abs(ynew[i]) > y_limit:
+            if abs(ynew[i]) > opts.y_limit:
                 big = True
         counters[1] += 1
         if big:
@@ -484,3 +802,31 @@ def _rk_run(
             state[0] = t
             state[1] = h_abs
             return RUN_PAUSED
+
+
+@njit(cache=True)
+def _error_norm(tab, K, scale, h, n) -> float:
+    """The scaled error norm of one step (SciPy's, for either error kind)."""
+    n1 = tab.n_stages + 1
+    h_abs = abs(h)
+    if tab.error_kind == ERROR_DOP853:
+        e5 = 0.0
+        e3 = 0.0
+        for i in range(n):
+            a5 = 0.0
+            a3 = 0.0
+            for j in range(n1):
+                a5 += tab.e1[j] * K[j, i]
+                a3 += tab.e2[j] * K[j, i]
+            e5 += (a5 / scale[i]) ** 2
+            e3 += (a3 / scale[i]) ** 2
+        if e5 == 0.0 and e3 == 0.0:
+            return 0.0
+        return h_abs * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+    e = 0.0
+    for i in range(n):
+        a = 0.0
+        for j in range(n1):
+            a += tab.e1[j] * K[j, i]
+        e += (h * a / scale[i]) ** 2
+    return math.sqrt(e / n)

@@ -25,16 +25,14 @@ and extended by the Lagrangian term ``c_5 = L m s' phi_1' / (1 + m phi_1^2)``:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import scipy.linalg
-from scipy.optimize import brentq
 
 from .basis import cantilever
-from .params import System, _check_real
+from .params import System, check_real
 
 __all__ = ["MODELS", "Frequencies", "frequencies", "linear_matrices", "quartic_coefficients"]
 
@@ -43,9 +41,9 @@ MODELS = ("one_mode", "n_mode")
 
 def _check_state(s: Any, sdot: Any, sddot: Any) -> tuple[float, float, float]:
     return (
-        _check_real("s", s, lo=0.0, hi=1.0),
-        _check_real("sdot", sdot, lo=-10.0, hi=10.0),
-        _check_real("sddot", sddot, lo=-100.0, hi=100.0),
+        check_real("s", s, lo=0.0, hi=1.0),
+        check_real("sdot", sdot, lo=-10.0, hi=10.0),
+        check_real("sddot", sddot, lo=-100.0, hi=100.0),
     )
 
 
@@ -78,7 +76,7 @@ def linear_matrices(
     K[0, 0] = m * system.omega_p**2
     K[1, 1] = m * system.omega_q**2
     K[2:, 2:] = (
-        b.stiffness_matrix()
+        system.stiffness_scale * b.stiffness_matrix()
         + m * sdd * np.outer(f0, f1)
         + m * sd**2 * np.outer(f0, f2)
         + lagr * m * sd**2 * np.outer(f1, f1)
@@ -86,7 +84,7 @@ def linear_matrices(
     return M, C, K
 
 
-def _quartic_terms(
+def quartic_terms(
     system: System, s: np.ndarray, sd: np.ndarray, sdd: np.ndarray
 ) -> tuple[np.ndarray, ...]:
     """``c1, c2, c3, c4, c5, w1^2`` of the one-mode model (3.3), for arrays of cart states."""
@@ -100,11 +98,16 @@ def _quartic_terms(
     c3 = m * f0 / den
     c4 = 2.0 * m * sd * f0 * f1 / den
     c5 = lagr * m * sd * f1 / den
-    w1 = (m * sdd * f0 * f1 + m * sd**2 * f0 * f2 + lagr * m * sd**2 * f1**2 + b.k[0] ** 4) / den
+    w1 = (
+        m * sdd * f0 * f1
+        + m * sd**2 * f0 * f2
+        + lagr * m * sd**2 * f1**2
+        + system.stiffness_scale * b.k[0] ** 4
+    ) / den
     return c1, c2, c3, c4, c5, w1
 
 
-def _quartic_from_terms(terms: tuple[np.ndarray, ...], wq: np.ndarray) -> np.ndarray:
+def quartic_from_terms(terms: tuple[np.ndarray, ...], wq: np.ndarray) -> np.ndarray:
     """Quartic coefficients ``(..., 5)`` (highest power first) for spring frequencies ``wq``."""
     c1, c2, c3, c4, c5, w1 = terms
     wq2 = np.asarray(wq, dtype=float) ** 2
@@ -125,13 +128,11 @@ def quartic_coefficients(
 ) -> np.ndarray:
     """Coefficients (highest power first) of the one-mode quartic in Omega (eq. 3.6, fixed)."""
     s, sd, sdd = _check_state(s, sdot, sddot)
-    terms = _quartic_terms(system, np.array([s]), np.array([sd]), np.array([sdd]))
-    return _quartic_from_terms(terms, np.array([system.omega_q]))[0]
+    terms = quartic_terms(system, np.array([s]), np.array([sd]), np.array([sdd]))
+    return quartic_from_terms(terms, np.array([system.omega_q]))[0]
 
 
-def _pair_and_slope(
-    coeffs: np.ndarray, wq: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pair_and_slope(coeffs: np.ndarray, wq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched: the two roots with largest real part ``(W2, W3)`` and ``d(W2 - W3)/d omega_q``.
 
     Roots from the eigenvalues of the stacked companion matrices; the slope by implicit
@@ -277,7 +278,7 @@ def frequencies(
         if kdq != 0.0:
             raise ValueError("kdq must be 0 for model='one_mode' (the quartic is undamped)")
         # the same root finder as the tuning (one path for the quartic's roots)
-        W2, W3, _ = _pair_and_slope(
+        W2, W3, _ = pair_and_slope(
             quartic_coefficients(system, s, sd, sdd)[None, :], np.array([system.omega_q])
         )
         w2, w3 = (float(W2[0].real), float(W3[0].real)) if W3[0].real > 0 else (np.nan, np.nan)
@@ -317,7 +318,7 @@ def sigma_and_slope(
     wq = system.omega_q
     if model == "one_mode":
         coeffs = quartic_coefficients(system, s, sd, sdd)[None, :]
-        W2, W3, g = _pair_and_slope(coeffs, np.array([wq]))
+        W2, W3, g = pair_and_slope(coeffs, np.array([wq]))
         if not (W3[0].real > 0):
             return np.nan, np.nan, np.nan, np.nan
         return (float(W2[0].real - W3[0].real), float(g[0]), float(W2[0].real), float(W3[0].real))
@@ -340,98 +341,3 @@ def sigma_and_slope(
         float(lam[a].imag),
         float(lam[b].imag),
     )
-
-
-# ------------------------------------------------------------------ exact references
-def _point_mass_det(beta: float, m: float, s: float) -> float:
-    """Frequency determinant of a clamped-free beam with a rigid point mass m at x = s.
-
-    Segment [0, s]: W = A (cosh bx - cos bx) + B (sinh bx - sin bx) (clamped end built in).
-    Segment [s, 1], in xi = 1 - x: W = C (cosh b xi + cos b xi) + D (sinh b xi + sin b xi)
-    (free end: W'' = W''' = 0 built in). At x = s: W, W', W'' continuous and
-    W'''(s+) - W'''(s-) = m omega^2 W(s) with omega = b^2 (from W'''' = omega^2 (1 + m delta) W).
-    Rows are scaled by powers of b and by e^{-b} so the determinant stays O(1).
-    """
-    b = beta
-    x = b * s
-    xi = b * (1.0 - s)
-    ch, sh, c, sn = math.cosh(x), math.sinh(x), math.cos(x), math.sin(x)
-    chx, shx, cx, sx = math.cosh(xi), math.sinh(xi), math.cos(xi), math.sin(xi)
-    # left functions and derivatives d^k/dx^k divided by b^k
-    L = np.array([[ch - c, sh - sn], [sh + sn, ch - c], [ch + c, sh + sn], [sh - sn, ch + c]])
-    # right functions: d/dx = -d/dxi
-    R = np.array(
-        [
-            [chx + cx, shx + sx],
-            [-(shx - sx), -(chx + cx)],
-            [chx - cx, shx - sx],
-            [-(shx + sx), -(chx - cx)],
-        ]
-    )
-    A = np.zeros((4, 4))
-    A[0, :2], A[0, 2:] = L[0], -R[0]
-    A[1, :2], A[1, 2:] = L[1], -R[1]
-    A[2, :2], A[2, 2:] = L[2], -R[2]
-    # jump: b^3 (R3 - L3) = m b^4 W(s)  ->  (R3 - L3) - m b L0 = 0
-    A[3, :2] = -L[3] - m * b * L[0]
-    A[3, 2:] = R[3]
-    return float(np.linalg.det(A) * math.exp(-b))
-
-
-def _roots_by_scan(fun: Any, count: int, hi: float) -> np.ndarray:
-    grid = np.linspace(1e-3, hi, int(hi * 400))
-    vals = np.array([fun(g) for g in grid])
-    roots = []
-    for i in np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0):
-        roots.append(brentq(fun, grid[i], grid[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps))
-        if len(roots) == count:
-            break
-    if len(roots) < count:
-        raise ValueError(f"found only {len(roots)} of {count} roots below beta = {hi:g}")
-    return np.asarray(roots)
-
-
-def exact_point_mass_frequencies(m: float, s: float, count: int = 4) -> np.ndarray:
-    """Exact frequencies ``omega = beta^2`` of a clamped-free beam carrying a rigid point mass.
-
-    Nondimensional (eq. 2.1): ``m`` is the mass ratio, ``s`` its position. For ``s = 1`` this
-    reduces to the classic ``1 + cos b cosh b + m b (cos b sinh b - sin b cosh b) = 0``.
-    """
-    m = _check_real("m", m, lo=0.0)
-    s = _check_real("s", s, lo=0.0, hi=1.0)
-    return _roots_by_scan(lambda b: _point_mass_det(b, m, s), count, 3.2 * count + 2) ** 2
-
-
-def exact_tip_spring_mass_frequencies(m: float, omega_q: float, count: int = 4) -> np.ndarray:
-    """Exact frequencies of a clamped-free beam with a spring-mass (2-DOF) attached at the tip.
-
-    The mass on its spring acts on the tip as a frequency-dependent mass
-    ``m omega_q^2 / (omega_q^2 - omega^2)``; clearing the pole gives
-    ``(omega_q^2 - b^4)(1 + cos b cosh b) + m omega_q^2 b (cos b sinh b - sin b cosh b) = 0``.
-    """
-    m = _check_real("m", m, lo=0.0)
-    wq2 = _check_real("omega_q", omega_q, lo=0.0, lo_open=True) ** 2
-
-    def g(b: float) -> float:
-        e = math.exp(-b)  # scale: cosh, sinh ~ e^b / 2
-        ch, sh = 0.5 * (1 + e * e), 0.5 * (1 - e * e)  # cosh b e^-b, sinh b e^-b
-        return (
-            (wq2 - b**4) * (e + math.cos(b) * ch)
-            + m * wq2 * b * (math.cos(b) * sh - math.sin(b) * ch)
-        ) / (1.0 + b**4)
-
-    return _roots_by_scan(g, count, 3.2 * count + 2 + math.sqrt(math.sqrt(wq2))) ** 2
-
-
-def galerkin_point_mass_frequencies(m: float, s: float, n: int) -> np.ndarray:
-    """Galerkin (n clamped-free modes) frequencies of the beam with a rigid point mass at s.
-
-    ``K a = omega^2 (I + m phi phi^T) a``: the beam block of :func:`linear_matrices` with the
-    mass rigidly attached (Rayleigh-Ritz, so these are upper bounds).
-    """
-    b = cantilever(n)
-    phi = b.values(s)
-    w2 = scipy.linalg.eigh(
-        b.stiffness_matrix(), b.mass_matrix() + m * np.outer(phi, phi), eigvals_only=True
-    )
-    return np.sqrt(w2)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import maximum_filter1d
 
-from .params import _check_real
+from .params import check_real
 from .result import Result
 
 __all__ = [
@@ -38,7 +38,7 @@ ENVELOPE_TIMES = (50.0, 100.0, 200.0, 300.0, 400.0)
 def envelope(t: np.ndarray, x: np.ndarray, window: float = 10.0) -> np.ndarray:
     """Moving maximum of ``|x|`` over a centred window of ``window`` time units."""
     t = np.asarray(t, dtype=float)
-    window = _check_real("window", window, lo=0.0, lo_open=True)
+    window = check_real("window", window, lo=0.0, lo_open=True)
     if t.size < 2:
         return np.abs(np.asarray(x, dtype=float))
     dt = float(np.median(np.diff(t)))
@@ -64,7 +64,7 @@ def settling_time(
     t: np.ndarray, x: np.ndarray, fraction: float = 0.05, window: float = 10.0
 ) -> float | None:
     """First time after which the envelope stays below ``fraction`` of its initial value."""
-    fraction = _check_real("fraction", fraction, lo=0.0, lo_open=True, hi=1.0)
+    fraction = check_real("fraction", fraction, lo=0.0, lo_open=True, hi=1.0)
     env = envelope(t, x, window)
     ref = env[0]
     if ref <= 0:

@@ -14,25 +14,27 @@ with ``phi = phi(s)``, ``th = phi'(s).alpha`` (slope under the cart), ``vt = phi
 
     f_p = -m [ s'' + s' a1 th + vt (s' c2 + a1) + wp2 (p - p_e) + K_dp p' ]            (3.7)
     f_q = -m [ s' a1 + wq2 (q - q_e) + K_dq q' ]                                        (3.8)
-    f_i = -k_i^4 alpha_i - m phi_i [ s'' th + s'(s' + p') c2 + (2 s' + p') a1 ]         (3.9)
+    f_i = -K_i alpha_i - m phi_i [ s'' th + s'(s' + p') c2 + (2 s' + p') a1 ]           (3.9)
           - L m phi_i'(s) [ s'(s' + p') th - p' vt + s' q' ]
 
-``L = 1`` for the ``"lagrangian"`` formulation (the Lagrange equations of (2.11) after Galerkin
-substitution; checked against SymPy in ``tests/test_model.py``) and ``L = 0`` for ``"thesis"``
-(the printed equations, which drop the variation of the mass kinetic energy with respect to the
-slope v'). ``M`` is the same for both. Its Schur complement ``I - m th^2 phi phi^T`` shows that it
-stays positive definite only while ``m th^2 |phi|^2 < 1``: a limit of the small-slope kinetic
-energy (2.11), reported as an error if a state ever reaches it.
+``K_i = stiffness_scale * k_i^4`` is the modal stiffness of the basis
+(:class:`beamcart.basis.ModeBasis`) and the velocity gains ``K_dp(t)``, ``K_dq(t)`` come with the
+position gains from the controller. ``L = 1`` for the ``"lagrangian"`` formulation (the Lagrange
+equations of (2.11) after Galerkin substitution; checked against SymPy in ``tests/test_model.py``)
+and ``L = 0`` for ``"thesis"`` (the printed equations, which drop the variation of the mass
+kinetic energy with respect to the slope v'). ``M`` is the same for both. Its Schur complement
+``I - m th^2 phi phi^T`` shows that it stays positive definite only while ``m th^2 |phi|^2 < 1``: a
+limit of the small-slope kinetic energy (2.11), reported as an error if a state ever reaches it.
 
 The mechanical energy (beam + mass, relative to the cart, passive springs only) is
 
-    E = 1/2 |alpha'|^2 + 1/2 sum k_i^4 alpha_i^2
+    E = 1/2 |alpha'|^2 + 1/2 sum K_i alpha_i^2
         + 1/2 m (p'^2 + q'^2 + vt^2 + 2 th vt p' + 2 vt q')
         + 1/2 m omega_p^2 (p - p_e)^2 + 1/2 m omega_q^2 (q - q_e)^2,
 
-i.e. T + V of (2.11) with the terms carried by the prescribed cart speed (1/2 m s'^2, m s' p',
-m s' vt th) left out. It is conserved by the Lagrangian formulation when the cart rests and no
-gains act; otherwise ``dE/dt = P_drive + P_control`` (:func:`_power`), where the drive keeping the
+i.e. T + V of (2.11) with the terms carried by the prescribed cart speed (1/2 m s'^2, m s' p', m
+s' vt th) left out. It is conserved by the Lagrangian formulation when the cart rests and no gains
+act; otherwise ``dE/dt = P_drive + P_control`` (:func:`power_parts`), where the drive keeping the
 cart on its profile supplies ``P_drive = -s' dT_m/ds - m s'' (p' + vt th)`` and the feedback
 supplies ``P_control = m (K_p (p - p_e) - K_dp p') p' + m (K_q (q - q_e) - K_dq q') q'``.
 """
@@ -40,23 +42,119 @@ supplies ``P_control = m (K_p (p - p_e) - K_dp p') p' + m (K_q (q - q_e) - K_dq 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from .basis import _mode_at, _mode_consts, _mode_eval, cantilever
-from .motion import Motion, _pp_eval
+from .basis import Basis, ModeBasis, cantilever, mode_at, mode_consts, mode_eval, tabulate
+from .motion import Motion
 from .params import System
+from .piecewise import pp_eval
 
-__all__ = ["Kernel", "make_kernel"]
+__all__ = [
+    "DIAG_COLUMNS",
+    "GAIN_CHANNELS",
+    "PAR_FIELDS",
+    "Kernel",
+    "KernelData",
+    "Workspace",
+    "make_kernel",
+]
 
-# layout of the float parameter vector handed to the compiled kernels: 8 scalars, then the
-# constants (e^{-k}, sigma, a, den) of each mode (basis._mode_consts), 4 per mode
-P_M, P_WP2, P_WQ2, P_PE, P_QE, P_LAGR, P_KDP, P_KDQ = range(8)
-N_PAR = 8
+#: Layout of the float parameter vector ``KernelData.par``: these scalars, then, for the
+#: closed-form clamped-free basis, the constants ``(e^{-k}, sigma, a, den)`` of each mode
+#: (:func:`beamcart.basis.mode_consts`), 4 per mode.
+PAR_FIELDS = ("m", "omega_p2", "omega_q2", "p_e", "q_e", "lagrangian", "analytic_basis")
+P_M, P_WP2, P_WQ2, P_PE, P_QE, P_LAGR, P_ANALYTIC = range(len(PAR_FIELDS))
+N_PAR = len(PAR_FIELDS)
+
+#: Channels of the gain schedule the kernel evaluates at every call: position gains K_p, K_q
+#: and velocity gains K_dp, K_dq (eqs. 3.7-3.8).
+GAIN_CHANNELS = ("kp", "kq", "kdp", "kdq")
+G_KP, G_KQ, G_KDP, G_KDQ = range(len(GAIN_CHANNELS))
+
+#: Columns of :meth:`Kernel.diagnostics` (and ``Result.diag``), in order.
+DIAG_COLUMNS = (
+    "energy_beam",
+    "energy_p",
+    "energy_q",
+    "energy_coupling",
+    "power_drive",
+    "power_control",
+    "s",
+    "sdot",
+    "tip",
+    "under_cart",
+    "kp",
+    "kq",
+    "kdp",
+    "kdq",
+)
+D_EB, D_EP, D_EQ, D_EC, D_PD, D_PC, D_S, D_SD, D_TIP, D_UNDER, D_KP, D_KQ, D_KDP, D_KDQ = range(
+    len(DIAG_COLUMNS)
+)
+N_DIAG = len(DIAG_COLUMNS)
 
 STATUS_OK = 0
 STATUS_SINGULAR = 1  # mass matrix lost positive definiteness
+
+
+class KernelData(NamedTuple):
+    """The read-only arrays every compiled routine takes (one system, motion, schedule, basis).
+
+    Attributes
+    ----------
+    par : numpy.ndarray
+        Scalars in the layout :data:`PAR_FIELDS`, then the closed-form mode constants.
+    stiff : numpy.ndarray
+        Modal stiffnesses ``K_i`` (``stiffness_scale * k_i^4`` for the clamped-free beam).
+    k : numpy.ndarray
+        Wavenumbers of the closed-form basis (unused by a tabulated basis).
+    bb, bc : numpy.ndarray
+        Breaks and coefficients of a tabulated basis (:class:`beamcart.basis.TabulatedBasis`).
+    tip : numpy.ndarray
+        ``phi_i(1)``.
+    mb, mc : numpy.ndarray
+        The motion s(t) as a piecewise polynomial (:mod:`beamcart.piecewise`).
+    gb, gc : numpy.ndarray
+        The gain schedule, channels :data:`GAIN_CHANNELS`.
+    """
+
+    par: np.ndarray
+    stiff: np.ndarray
+    k: np.ndarray
+    bb: np.ndarray
+    bc: np.ndarray
+    tip: np.ndarray
+    mb: np.ndarray
+    mc: np.ndarray
+    gb: np.ndarray
+    gc: np.ndarray
+
+
+class Workspace(NamedTuple):
+    """Scratch arrays of the compiled right-hand side (no allocation per call).
+
+    Attributes
+    ----------
+    M : numpy.ndarray
+        Mass matrix / its Cholesky factor, ``(n + 2, n + 2)``.
+    f : numpy.ndarray
+        Right-hand side / accelerations, ``(n + 2,)``.
+    ph : numpy.ndarray
+        Modes, slopes and curvatures at s(t), ``(3, n)``.
+    ev : numpy.ndarray
+        s, s', s'' at t, ``(3, 1)``.
+    gv : numpy.ndarray
+        Gains and their derivatives at t, ``(3, 4)``.
+    """
+
+    M: np.ndarray
+    f: np.ndarray
+    ph: np.ndarray
+    ev: np.ndarray
+    gv: np.ndarray
 
 
 @njit(cache=True)
@@ -93,21 +191,26 @@ def _cholesky_solve(a: np.ndarray, b: np.ndarray) -> int:
 
 
 @njit(cache=True)
-def _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv):
-    """Fill mode values at s(t) (``ph``), motion (``ev``) and gains (``gv``) at time ``t``.
+def frame(t, y, data, work):
+    """Fill modes at s(t) (``work.ph``), motion (``work.ev``) and gains (``work.gv``) at ``t``.
 
-    Returns the scalars ``(s', s'', K_p, K_q, th, vt, a1, c2)``.
+    Returns the scalars ``(s', s'', th, vt, a1, c2)`` (module docstring).
     """
-    n = k.size
-    _pp_eval(mb, mc, t, ev)
-    _pp_eval(gb, gc, t, gv)
-    s = ev[0, 0]
-    for i in range(n):
-        c = N_PAR + 4 * i
-        f0, f1, f2 = _mode_eval(k[i], par[c], par[c + 1], par[c + 2], par[c + 3], s)
-        ph[0, i] = f0
-        ph[1, i] = f1
-        ph[2, i] = f2
+    par = data.par
+    ph = work.ph
+    n = data.stiff.size
+    pp_eval(data.mb, data.mc, t, work.ev)
+    pp_eval(data.gb, data.gc, t, work.gv)
+    s = work.ev[0, 0]
+    if par[P_ANALYTIC] != 0.0:
+        for i in range(n):
+            c = N_PAR + 4 * i
+            f0, f1, f2 = mode_eval(data.k[i], par[c], par[c + 1], par[c + 2], par[c + 3], s)
+            ph[0, i] = f0
+            ph[1, i] = f1
+            ph[2, i] = f2
+    else:
+        pp_eval(data.bb, data.bc, s, ph)
     th = 0.0
     vt = 0.0
     a1 = 0.0
@@ -119,21 +222,26 @@ def _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv):
         vt += ph[0, i] * ald
         a1 += ph[1, i] * ald
         c2 += ph[2, i] * al
-    return ev[1, 0], ev[2, 0], gv[0, 0], gv[0, 1], th, vt, a1, c2
+    return work.ev[1, 0], work.ev[2, 0], th, vt, a1, c2
 
 
 @njit(cache=True)
-def _accel(t, y, par, k, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
-    """Accelerations ``x''`` into ``f``; returns a status code (0 = ok)."""
-    n = k.size
+def accel(t, y, data, work) -> int:
+    """Accelerations ``x''`` into ``work.f``; returns a status code (0 = ok)."""
+    par = data.par
+    M = work.M
+    f = work.f
+    ph = work.ph
+    gv = work.gv
+    n = data.stiff.size
     m = par[P_M]
-    sd, sdd, kp, kq, th, vt, a1, c2 = _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv)
+    sd, sdd, th, vt, a1, c2 = frame(t, y, data, work)
     p = y[0]
     q = y[1]
     pd = y[n + 2]
     qd = y[n + 3]
-    wp2 = par[P_WP2] - kp
-    wq2 = par[P_WQ2] - kq
+    wp2 = par[P_WP2] - gv[0, G_KP]
+    wq2 = par[P_WQ2] - gv[0, G_KQ]
     lagr = par[P_LAGR]
     # mass matrix (symmetric; lower triangle is what the Cholesky reads)
     M[0, 0] = m
@@ -146,38 +254,39 @@ def _accel(t, y, par, k, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
         for j in range(i + 1):
             M[2 + i, 2 + j] = mphi * ph[0, j]
         M[2 + i, 2 + i] += 1.0
-    f[0] = -m * (sdd + sd * a1 * th + vt * (sd * c2 + a1) + wp2 * (p - par[P_PE]) + par[P_KDP] * pd)
-    f[1] = -m * (sd * a1 + wq2 * (q - par[P_QE]) + par[P_KDQ] * qd)
+    f[0] = -m * (
+        sdd + sd * a1 * th + vt * (sd * c2 + a1) + wp2 * (p - par[P_PE]) + gv[0, G_KDP] * pd
+    )
+    f[1] = -m * (sd * a1 + wq2 * (q - par[P_QE]) + gv[0, G_KDQ] * qd)
     g0 = sdd * th + sd * (sd + pd) * c2 + (2.0 * sd + pd) * a1
     g1 = lagr * (sd * (sd + pd) * th - pd * vt + sd * qd)
     for i in range(n):
-        ki2 = k[i] * k[i]
-        f[2 + i] = -ki2 * ki2 * y[2 + i] - m * (ph[0, i] * g0 + ph[1, i] * g1)
+        f[2 + i] = -data.stiff[i] * y[2 + i] - m * (ph[0, i] * g0 + ph[1, i] * g1)
     return _cholesky_solve(M, f)
 
 
 @njit(cache=True)
-def _rhs_into(t, y, dy, par, k, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+def rhs_into(t, y, dy, data, work) -> int:
     """First-order right-hand side ``dy = (x', x'')``; returns the status of the solve."""
-    nx = k.size + 2
-    status = _accel(t, y, par, k, mb, mc, gb, gc, M, f, ph, ev, gv)
+    nx = data.stiff.size + 2
+    status = accel(t, y, data, work)
     for i in range(nx):
         dy[i] = y[nx + i]
-        dy[nx + i] = f[i]
+        dy[nx + i] = work.f[i]
     return status
 
 
 @njit(cache=True)
-def _energy_parts(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
+def energy_parts_into(t, y, data, work, out) -> None:
     """Energy split ``out = (beam, p, q, coupling)``; their sum is E (module docstring)."""
-    n = k.size
+    par = data.par
+    n = data.stiff.size
     m = par[P_M]
-    _sd, _sdd, _kp, _kq, th, vt, _a1, _c2 = _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv)
+    _sd, _sdd, th, vt, _a1, _c2 = frame(t, y, data, work)
     eb = 0.0
     for i in range(n):
-        ki2 = k[i] * k[i]
         ald = y[n + 4 + i]
-        eb += 0.5 * ald * ald + 0.5 * ki2 * ki2 * y[2 + i] * y[2 + i]
+        eb += 0.5 * ald * ald + 0.5 * data.stiff[i] * y[2 + i] * y[2 + i]
     pd = y[n + 2]
     qd = y[n + 3]
     dp = y[0] - par[P_PE]
@@ -189,92 +298,131 @@ def _energy_parts(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
 
 
 @njit(cache=True)
-def _power(t, y, par, k, mb, mc, gb, gc, ph, ev, gv, out) -> None:
+def power_parts(t, y, data, work, out) -> None:
     """Power into E: ``out = (P_drive, P_control)`` (module docstring)."""
-    n = k.size
+    par = data.par
+    gv = work.gv
+    n = data.stiff.size
     m = par[P_M]
-    sd, sdd, kp, kq, th, vt, a1, c2 = _frame(t, y, par, k, mb, mc, gb, gc, ph, ev, gv)
+    sd, sdd, th, vt, a1, c2 = frame(t, y, data, work)
     pd = y[n + 2]
     qd = y[n + 3]
     dtm_ds = m * ((sd + pd) * (a1 * th + vt * c2) + a1 * qd + vt * a1)
     out[0] = -sd * dtm_ds - m * sdd * (pd + vt * th)
     out[1] = (
-        m * (kp * (y[0] - par[P_PE]) - par[P_KDP] * pd) * pd
-        + m * (kq * (y[1] - par[P_QE]) - par[P_KDQ] * qd) * qd
+        m * (gv[0, G_KP] * (y[0] - par[P_PE]) - gv[0, G_KDP] * pd) * pd
+        + m * (gv[0, G_KQ] * (y[1] - par[P_QE]) - gv[0, G_KDQ] * qd) * qd
     )
 
 
 @njit(cache=True)
-def _diagnostics(ts, ys, par, k, mb, mc, gb, gc):
-    """Per sample: energy parts (4), powers (2), s, s', v(1), v(s), K_p, K_q."""
-    n = k.size
-    out = np.empty((ts.size, 12))
-    ph = np.empty((3, n))
-    ev = np.empty((3, 1))
-    gv = np.empty((3, 2))
+def _diagnostics(ts, ys, data, work):
+    """Per sample, the columns :data:`DIAG_COLUMNS`."""
+    n = data.stiff.size
+    out = np.empty((ts.size, N_DIAG))
     tmp = np.empty(4)
-    tip = np.empty(n)
-    for i in range(n):
-        tip[i] = _mode_at(k[i], 1.0)[0]
     for a in range(ts.size):
         y = ys[a]
-        _energy_parts(ts[a], y, par, k, mb, mc, gb, gc, ph, ev, gv, tmp)
-        out[a, 0:4] = tmp
-        _power(ts[a], y, par, k, mb, mc, gb, gc, ph, ev, gv, tmp)
-        out[a, 4:6] = tmp[:2]
-        out[a, 6] = ev[0, 0]
-        out[a, 7] = ev[1, 0]
+        energy_parts_into(ts[a], y, data, work, tmp)
+        out[a, D_EB] = tmp[0]
+        out[a, D_EP] = tmp[1]
+        out[a, D_EQ] = tmp[2]
+        out[a, D_EC] = tmp[3]
+        power_parts(ts[a], y, data, work, tmp)
+        out[a, D_PD] = tmp[0]
+        out[a, D_PC] = tmp[1]
+        out[a, D_S] = work.ev[0, 0]
+        out[a, D_SD] = work.ev[1, 0]
         vtip = 0.0
         vcart = 0.0
         for i in range(n):
-            vtip += tip[i] * y[2 + i]
-            vcart += ph[0, i] * y[2 + i]
-        out[a, 8] = vtip
-        out[a, 9] = vcart
-        out[a, 10] = gv[0, 0]
-        out[a, 11] = gv[0, 1]
+            vtip += data.tip[i] * y[2 + i]
+            vcart += work.ph[0, i] * y[2 + i]
+        out[a, D_TIP] = vtip
+        out[a, D_UNDER] = vcart
+        out[a, D_KP] = work.gv[0, G_KP]
+        out[a, D_KQ] = work.gv[0, G_KQ]
+        out[a, D_KDP] = work.gv[0, G_KDP]
+        out[a, D_KDQ] = work.gv[0, G_KDQ]
     return out
 
 
-#: no gains: one constant piece with Kp = Kq = 0
-_ZERO_BREAKS = np.array([0.0, 1.0])
-_ZERO_COEFFS = np.zeros((1, 1, 2))
+def gain_pieces(
+    schedule: tuple[np.ndarray, np.ndarray] | None, kdp: float, kdq: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's four-channel gain schedule from a two-channel one plus constant damping.
+
+    Parameters
+    ----------
+    schedule : (breaks, coeffs) or None
+        ``(K_p, K_q)(t)`` as a piecewise polynomial (:mod:`beamcart.piecewise`); None: zero.
+    kdp, kdq : float
+        Constant velocity gains.
+
+    Returns
+    -------
+    breaks, coeffs : numpy.ndarray
+        Channels :data:`GAIN_CHANNELS`.
+    """
+    if schedule is None:
+        gb, gc2 = np.array([0.0, 1.0]), np.zeros((1, 1, 2))
+    else:
+        gb = np.ascontiguousarray(schedule[0], dtype=float)
+        gc2 = np.asarray(schedule[1], dtype=float)
+    if gc2.ndim != 3 or gc2.shape[2] != 2 or gb.shape != (gc2.shape[0] + 1,):
+        raise ValueError(
+            "a gain schedule is (breaks, coeffs) with coeffs of shape (pieces, order, 2) and "
+            f"len(breaks) = pieces + 1; got {gb.shape} and {gc2.shape}"
+        )
+    gc = np.zeros((gc2.shape[0], gc2.shape[1], len(GAIN_CHANNELS)))
+    gc[:, :, :2] = gc2
+    gc[:, 0, G_KDP] = kdp
+    gc[:, 0, G_KDQ] = kdq
+    return gb, gc
 
 
 @dataclass(frozen=True, eq=False)
 class Kernel:
-    """The compiled model for one system, motion and gain schedule.
+    """The compiled model for one system, motion, gain schedule and basis.
 
-    Holds the flat arrays the compiled routines take, plus preallocated work space, so that a
-    right-hand-side call allocates nothing but its result. Build it with :func:`make_kernel`.
+    Holds :class:`KernelData` and a :class:`Workspace`, so that a right-hand-side call allocates
+    nothing but its result. Build it with :func:`make_kernel`.
+
+    Attributes
+    ----------
+    data : KernelData
+        Arrays read by the compiled routines (``data.gc`` may be rewritten in place between
+        integration segments: that is how sampled-data controllers set their gains).
+    work : Workspace
+        Scratch space.
     """
 
-    par: np.ndarray
-    k: np.ndarray
-    mb: np.ndarray
-    mc: np.ndarray
-    gb: np.ndarray
-    gc: np.ndarray
-    work_M: np.ndarray
-    work_f: np.ndarray
-    work_ph: np.ndarray
-    work_ev: np.ndarray
-    work_gv: np.ndarray
+    data: KernelData
+    work: Workspace
 
     @property
     def n_modes(self) -> int:
-        return int(self.k.size)
+        """Number of Galerkin modes."""
+        return int(self.data.stiff.size)
 
     @property
     def n_state(self) -> int:
-        return 2 * (self.k.size + 2)
-
-    def args(self) -> tuple[np.ndarray, ...]:
-        """Positional arguments shared by every compiled routine after ``(t, y, ...)``."""
-        return (self.par, self.k, self.mb, self.mc, self.gb, self.gc)
+        """Length of the first-order state ``2 (n + 2)``."""
+        return 2 * (self.n_modes + 2)
 
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """``dy/dt`` as a new array (the form ``scipy.integrate.solve_ivp`` calls).
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        y : numpy.ndarray
+            State ``(p, q, alpha, p', q', alpha')``.
+
+        Returns
+        -------
+        numpy.ndarray
 
         Raises
         ------
@@ -282,17 +430,7 @@ class Kernel:
             If the mass matrix is not positive definite at this state.
         """
         dy = np.empty_like(y)
-        st = _rhs_into(  # type: ignore[call-arg]
-            float(t),
-            y,
-            dy,
-            *self.args(),
-            self.work_M,
-            self.work_f,
-            self.work_ph,
-            self.work_ev,
-            self.work_gv,
-        )
+        st = rhs_into(float(t), y, dy, self.data, self.work)
         if st != STATUS_OK:
             raise FloatingPointError(
                 f"mass matrix not positive definite at t = {t:.6g} (slope under the cart too "
@@ -301,27 +439,40 @@ class Kernel:
         return dy
 
     def accelerations(self, t: float, y: np.ndarray) -> np.ndarray:
-        """``x'' = (p'', q'', alpha'')`` at one state."""
-        return self.rhs(t, y)[self.k.size + 2 :]
+        """``x'' = (p'', q'', alpha'')`` at one state.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        y : numpy.ndarray
+            State.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
+        return self.rhs(t, y)[self.n_modes + 2 :]
 
     def mass_matrix(self, t: float, y: np.ndarray) -> np.ndarray:
-        """The full symmetric ``M(x, t)`` (for checks and the linear analysis)."""
-        n = self.k.size
-        _, _, _, _, th, _, _, _ = _frame(
-            float(t),
-            y,
-            self.par,
-            self.k,
-            self.mb,
-            self.mc,
-            self.gb,
-            self.gc,
-            self.work_ph,
-            self.work_ev,
-            self.work_gv,
-        )
-        phi = self.work_ph[0].copy()
-        m = self.par[P_M]
+        """The full symmetric ``M(x, t)`` (for checks and the linear analysis).
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        y : numpy.ndarray
+            State.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n + 2, n + 2)``.
+        """
+        n = self.n_modes
+        _, _, th, _, _, _ = frame(float(t), y, self.data, self.work)
+        phi = self.work.ph[0].copy()
+        m = self.data.par[P_M]
         M = np.zeros((n + 2, n + 2))
         M[0, 0] = M[1, 1] = m
         M[2:, 0] = M[0, 2:] = m * th * phi
@@ -330,10 +481,27 @@ class Kernel:
         return M
 
     def diagnostics(self, t: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Columns: E_beam, E_p, E_q, E_coupling, P_drive, P_control, s, s', v(1), v(s), Kp, Kq."""
-        return _diagnostics(
-            np.ascontiguousarray(t, dtype=float), np.ascontiguousarray(y, dtype=float), *self.args()
-        )
+        """Energy, power, cart, deflections and gains at samples: columns :data:`DIAG_COLUMNS`.
+
+        Parameters
+        ----------
+        t : numpy.ndarray
+            Sample times.
+        y : numpy.ndarray
+            States ``(len(t), 2 (n + 2))``.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(len(t), len(DIAG_COLUMNS))``.
+        """
+        t = np.ascontiguousarray(t, dtype=float)
+        if t.size == 0:
+            return np.zeros((0, N_DIAG))
+        return _diagnostics(t, np.ascontiguousarray(y, dtype=float), self.data, self.work)
+
+
+_EMPTY_PP = (np.array([0.0, 1.0]), np.zeros((1, 1, 1)))
 
 
 def make_kernel(
@@ -342,36 +510,72 @@ def make_kernel(
     gains: tuple[np.ndarray, np.ndarray] | None = None,
     kdp: float = 0.0,
     kdq: float = 0.0,
+    basis: ModeBasis | None = None,
 ) -> Kernel:
-    """Pack ``system``, ``motion`` and an optional gain schedule into a :class:`Kernel`.
+    """Pack ``system``, ``motion``, a gain schedule and a basis into a :class:`Kernel`.
 
-    ``gains`` is ``(breaks, coeffs)`` of a two-channel piecewise polynomial ``(K_p, K_q)(t)``
-    in the layout of :mod:`beamcart.motion`; ``kdp``, ``kdq`` are the velocity gains.
+    Parameters
+    ----------
+    system : System
+        The simulated system (the plant).
+    motion : Motion
+        Prescribed cart motion.
+    gains : (breaks, coeffs), optional
+        Two-channel piecewise polynomial ``(K_p, K_q)(t)`` (:mod:`beamcart.piecewise`).
+    kdp, kdq : float
+        Velocity gains.
+    basis : ModeBasis, optional
+        Galerkin basis with ``system.n_modes`` modes; default the clamped-free modes, evaluated
+        in closed form. Any other basis is tabulated (:func:`beamcart.basis.tabulate`).
+
+    Returns
+    -------
+    Kernel
     """
-    basis = cantilever(system.n_modes)
-    par = np.zeros(N_PAR + 4 * basis.n)
-    for i, ki in enumerate(basis.k):
-        par[N_PAR + 4 * i : N_PAR + 4 * i + 4] = _mode_consts(float(ki))
+    if basis is None:
+        basis = cantilever(system.n_modes)
+    if int(basis.n) != system.n_modes:
+        raise ValueError(f"the basis has {basis.n} modes but system.n_modes = {system.n_modes}")
+    n = system.n_modes
+    analytic = isinstance(basis, Basis) and basis.kind == "clamped-free"
+    par = np.zeros(N_PAR + 4 * n)
+    if analytic:
+        assert isinstance(basis, Basis)
+        k = basis.k.copy()
+        for i, ki in enumerate(k):
+            par[N_PAR + 4 * i : N_PAR + 4 * i + 4] = mode_consts(float(ki))
+        bb, bc = _EMPTY_PP
+        tip = np.array([mode_at(float(ki), 1.0)[0] for ki in k])
+    else:
+        tab = tabulate(basis)
+        k = np.zeros(n)
+        bb, bc = tab.breaks, tab.coeffs
+        tip = np.ascontiguousarray(basis.eval(1.0), dtype=float)
     par[P_M] = system.m
     par[P_WP2] = system.omega_p**2
     par[P_WQ2] = system.omega_q**2
     par[P_PE] = system.p_e
     par[P_QE] = system.q_e
     par[P_LAGR] = 1.0 if system.formulation == "lagrangian" else 0.0
-    par[P_KDP] = kdp
-    par[P_KDQ] = kdq
-    gb, gc = (_ZERO_BREAKS, _ZERO_COEFFS) if gains is None else gains
-    n = basis.n
-    return Kernel(
+    par[P_ANALYTIC] = 1.0 if analytic else 0.0
+    gb, gc = gain_pieces(gains, kdp, kdq)
+    data = KernelData(
         par=par,
-        k=basis.k.copy(),
+        stiff=np.ascontiguousarray(system.stiffness_scale * np.asarray(basis.stiffness(), float)),
+        k=k,
+        bb=bb,
+        bc=bc,
+        tip=tip,
         mb=motion.breaks,
         mc=motion.coeffs,
-        gb=np.ascontiguousarray(gb, dtype=float),
-        gc=np.ascontiguousarray(gc, dtype=float),
-        work_M=np.zeros((n + 2, n + 2)),
-        work_f=np.zeros(n + 2),
-        work_ph=np.zeros((3, n)),
-        work_ev=np.zeros((3, 1)),
-        work_gv=np.zeros((3, 2)),
+        gb=gb,
+        gc=gc,
     )
+    work = Workspace(
+        M=np.zeros((n + 2, n + 2)),
+        f=np.zeros(n + 2),
+        ph=np.zeros((3, n)),
+        ev=np.zeros((3, 1)),
+        gv=np.zeros((3, len(GAIN_CHANNELS))),
+    )
+    return Kernel(data=data, work=work)

@@ -1,25 +1,25 @@
 """Prescribed cart motion s(t) (thesis Figs. 3.1, 3.5, 4.1).
 
-Every profile is stored as a piecewise polynomial (breakpoints + ascending-power coefficients),
-so that one compiled routine, :func:`_pp_eval`, evaluates s, s' and s'' inside the right-hand
-side whatever the profile. The same representation carries the controller's gain schedules.
-Outside its breakpoints a piecewise polynomial is *held*: the value at the nearest end, with zero
-derivatives (the cart rests there).
-"""
+Every profile is stored as a piecewise polynomial (breakpoints + ascending-power coefficients), so
+that one compiled routine, :func:`beamcart.piecewise.pp_eval`, evaluates s, s' and s'' inside the
+right-hand side whatever the profile. The same representation carries the controller's gain
+schedules. Outside its breakpoints a piecewise polynomial is *held*: the value at the nearest end,
+with zero derivatives (the cart rests there). """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
 
 import numpy as np
-from numba import njit
 from scipy.interpolate import CubicSpline
 
-from .params import _check_real
+from .params import check_real
+from .piecewise import pp_table
 
 __all__ = [
+    "MOTIONS",
     "ConstantDeceleration",
     "Motion",
     "Stationary",
@@ -29,54 +29,6 @@ __all__ = [
 ]
 
 _CONT_TOL = 1e-9  # allowed jump of s or s' at a breakpoint ("no teleporting")
-
-
-@njit(cache=True)
-def _pp_eval(breaks: np.ndarray, coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
-    """Evaluate a piecewise polynomial and its first two derivatives at ``t``.
-
-    ``coeffs[k, j, c]`` multiplies ``(t - breaks[k])**j`` on piece ``k`` for channel ``c``.
-    ``out[0, c]``, ``out[1, c]``, ``out[2, c]`` receive value, first and second derivative.
-    """
-    npieces, order, nch = coeffs.shape
-    hold = False
-    if t <= breaks[0]:
-        k = 0
-        tau = 0.0
-        hold = bool(t < breaks[0])
-    elif t >= breaks[npieces]:
-        k = npieces - 1
-        tau = breaks[npieces] - breaks[k]
-        hold = bool(t > breaks[npieces])
-    else:
-        k = int(np.searchsorted(breaks, t, side="right")) - 1
-        tau = t - breaks[k]
-    for c in range(nch):
-        v = 0.0
-        d1 = 0.0
-        d2 = 0.0
-        for j in range(order - 1, -1, -1):  # Horner for value and both derivatives
-            d2 = d2 * tau + 2.0 * d1
-            d1 = d1 * tau + v
-            v = v * tau + coeffs[k, j, c]
-        out[0, c] = v
-        if hold:
-            out[1, c] = 0.0
-            out[2, c] = 0.0
-        else:
-            out[1, c] = d1
-            out[2, c] = d2
-
-
-@njit(cache=True)
-def _pp_table(breaks: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Array (3, len(t), channels) of values and derivatives at many times."""
-    out = np.empty((3, t.size, coeffs.shape[2]))
-    tmp = np.empty((3, coeffs.shape[2]))
-    for a in range(t.size):
-        _pp_eval(breaks, coeffs, t[a], tmp)
-        out[:, a, :] = tmp
-    return out
 
 
 def _check_piecewise(breaks: np.ndarray, coeffs: np.ndarray, what: str) -> None:
@@ -101,7 +53,7 @@ def _check_piecewise(breaks: np.ndarray, coeffs: np.ndarray, what: str) -> None:
             )
     # s in [0, 1] everywhere: dense sampling of every piece plus the breakpoints
     tt = np.concatenate([np.linspace(breaks[k], breaks[k + 1], 65) for k in range(breaks.size - 1)])
-    s = _pp_table(breaks, coeffs, tt)[0, :, 0]
+    s = pp_table(breaks, coeffs, tt)[0, :, 0]
     bad = np.flatnonzero((s < -1e-12) | (s > 1.0 + 1e-12))
     if bad.size:
         i = bad[0]
@@ -118,6 +70,7 @@ class Motion:
     (``(pieces, order, 1)``, ascending powers of ``t - breaks[k]``) in ``__post_init__``.
     """
 
+    kind: ClassVar[str] = ""
     breaks: np.ndarray
     coeffs: np.ndarray
 
@@ -138,7 +91,7 @@ class Motion:
     def __call__(self, t: float | np.ndarray) -> tuple[Any, Any, Any]:
         """``(s, s', s'')`` at time(s) ``t``."""
         ta = np.asarray(t, dtype=float)
-        tab = _pp_table(self.breaks, self.coeffs, np.atleast_1d(ta).ravel())[:, :, 0]
+        tab = pp_table(self.breaks, self.coeffs, np.atleast_1d(ta).ravel())[:, :, 0]
         # validation keeps s within 1e-12 of [0, 1]; remove the rounding overshoot
         np.clip(tab[0], 0.0, 1.0, out=tab[0])
         if ta.ndim == 0:
@@ -163,8 +116,19 @@ class Motion:
         return abs(v) < 1e-12
 
     def to_dict(self) -> dict[str, Any]:
-        """Parameters as a plain dict with a ``kind`` key (config form)."""
-        raise NotImplementedError
+        """Parameters as a plain dict with a ``kind`` key (config form).
+
+        Returns
+        -------
+        dict
+            ``kind`` and every init field of the profile (tuples as lists).
+        """
+        out: dict[str, Any] = {"kind": self.kind}
+        for f in fields(self):  # type: ignore[arg-type]
+            if f.init:
+                v = getattr(self, f.name)
+                out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
 
 
 @dataclass(frozen=True)
@@ -177,6 +141,8 @@ class Trapezoid(Motion):
     ``t1 == t2`` is allowed (a triangular speed profile).
     """
 
+    kind: ClassVar[str] = "trapezoid"
+
     s0: float = 0.0
     s1: float = 1.0
     t1: float = 100.0
@@ -186,11 +152,11 @@ class Trapezoid(Motion):
     coeffs: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        s0 = _check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
-        s1 = _check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
-        t1 = _check_real("motion.t1", self.t1, lo=0.0, lo_open=True)
-        t2 = _check_real("motion.t2", self.t2, lo=t1)
-        t3 = _check_real("motion.t3", self.t3, lo=t2, lo_open=True)
+        s0 = check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
+        s1 = check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
+        t1 = check_real("motion.t1", self.t1, lo=0.0, lo_open=True)
+        t2 = check_real("motion.t2", self.t2, lo=t1)
+        t3 = check_real("motion.t3", self.t3, lo=t2, lo_open=True)
         v = 2.0 * (s1 - s0) / (t3 + t2 - t1)
         a, d = v / t1, v / (t3 - t2)
         sa = s0 + 0.5 * a * t1**2
@@ -204,16 +170,6 @@ class Trapezoid(Motion):
         coeffs.append([sb, v, -0.5 * d])
         self._set_piecewise(breaks, coeffs)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": "trapezoid",
-            "s0": self.s0,
-            "s1": self.s1,
-            "t1": self.t1,
-            "t2": self.t2,
-            "t3": self.t3,
-        }
-
 
 @dataclass(frozen=True)
 class ConstantDeceleration(Motion):
@@ -223,6 +179,8 @@ class ConstantDeceleration(Motion):
     thesis's range of s'' from -0.0408 to -1.2074e-5 (Fig. 3.6).
     """
 
+    kind: ClassVar[str] = "constant_deceleration"
+
     s0: float = 0.0
     s1: float = 1.0
     T: float = 400.0
@@ -230,9 +188,9 @@ class ConstantDeceleration(Motion):
     coeffs: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        s0 = _check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
-        s1 = _check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
-        T = _check_real("motion.T", self.T, lo=0.0, lo_open=True)
+        s0 = check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
+        s1 = check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
+        T = check_real("motion.T", self.T, lo=0.0, lo_open=True)
         dist = s1 - s0
         self._set_piecewise([0.0, T], [[s0, 2.0 * dist / T, -dist / T**2]])
 
@@ -241,28 +199,24 @@ class ConstantDeceleration(Motion):
         """``s''`` (constant, negative for s1 > s0)."""
         return -2.0 * (self.s1 - self.s0) / self.T**2
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": "constant_deceleration", "s0": self.s0, "s1": self.s1, "T": self.T}
-
 
 @dataclass(frozen=True)
 class Stationary(Motion):
     """The cart at rest at ``s`` for all time."""
+
+    kind: ClassVar[str] = "stationary"
 
     s: float = 1.0
     breaks: np.ndarray = field(init=False, repr=False, compare=False)
     coeffs: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        s = _check_real("motion.s", self.s, lo=0.0, hi=1.0)
+        s = check_real("motion.s", self.s, lo=0.0, hi=1.0)
         self._set_piecewise([0.0, 1.0], [[s, 0.0]])
 
     @property
     def t_end(self) -> float:
         return 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": "stationary", "s": self.s}
 
 
 @dataclass(frozen=True, eq=False)
@@ -276,6 +230,8 @@ class Tabulated(Motion):
     bc : {"clamped", "not-a-knot", "natural"}
         Spline end conditions; ``"clamped"`` (default) starts and ends at rest.
     """
+
+    kind: ClassVar[str] = "table"
 
     t: tuple[float, ...]
     s: tuple[float, ...]
@@ -306,9 +262,6 @@ class Tabulated(Motion):
         coeffs = spl.c[::-1].T.copy()
         self._set_piecewise(spl.x, coeffs)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": "table", "t": list(self.t), "s": list(self.s), "bc": self.bc}
-
 
 def from_callable(
     fun: Callable[..., Any], t_end: float, num: int = 2001, bc: str = "clamped"
@@ -317,7 +270,7 @@ def from_callable(
 
     ``num`` samples are taken; the spline's derivatives supply s' and s''.
     """
-    t_end = _check_real("t_end", t_end, lo=0.0, lo_open=True)
+    t_end = check_real("t_end", t_end, lo=0.0, lo_open=True)
     if isinstance(num, bool) or not isinstance(num, int) or num < 4:
         raise ValueError(f"num = {num!r} must be an integer >= 4")
     t = np.linspace(0.0, t_end, num)
@@ -329,16 +282,26 @@ def from_callable(
     return Tabulated(t=tuple(t), s=tuple(s), bc=bc)
 
 
-def _motion_from_dict(d: dict[str, Any]) -> Motion:
-    """Inverse of ``Motion.to_dict``."""
-    kinds: dict[str, type] = {
-        "trapezoid": Trapezoid,
-        "constant_deceleration": ConstantDeceleration,
-        "stationary": Stationary,
-        "table": Tabulated,
-    }
+#: Motion profiles the config can build, by ``kind``.
+MOTIONS: dict[str, type[Motion]] = {
+    cls.kind: cls for cls in (Trapezoid, ConstantDeceleration, Stationary, Tabulated)
+}
+
+
+def motion_from_dict(d: dict[str, Any]) -> Motion:
+    """Inverse of :meth:`Motion.to_dict` (registry :data:`MOTIONS`).
+
+    Parameters
+    ----------
+    d : dict
+        Config form with a ``kind`` key (default ``"trapezoid"``).
+
+    Returns
+    -------
+    Motion
+    """
     d = dict(d)
     kind = d.pop("kind", "trapezoid")
-    if kind not in kinds:
-        raise ValueError(f"motion.kind = {kind!r} is not one of {', '.join(kinds)}")
-    return kinds[kind](**d)
+    if kind not in MOTIONS:
+        raise ValueError(f"motion.kind = {kind!r} is not one of {', '.join(MOTIONS)}")
+    return MOTIONS[kind](**d)

@@ -8,10 +8,12 @@ Frequencies are angular, in radians per unit nondimensional time.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
-__all__ = ["FORMULATIONS", "MAX_MODES", "Physical", "Scales", "System"]
+import numpy as np
+
+__all__ = ["FORMULATIONS", "MAX_MODES", "Initial", "Physical", "Scales", "System", "check_real"]
 
 #: Names accepted for :attr:`System.formulation`.
 FORMULATIONS = ("lagrangian", "thesis")
@@ -19,7 +21,7 @@ FORMULATIONS = ("lagrangian", "thesis")
 MAX_MODES = 16
 
 
-def _check_real(
+def check_real(
     name: str,
     value: Any,
     *,
@@ -30,9 +32,31 @@ def _check_real(
 ) -> float:
     """Return ``value`` as a float after checking it is a finite real in the given range.
 
-    The error message names the parameter, its value and the allowed range.
+    Parameters
+    ----------
+    name : str
+        Name used in the message (e.g. ``"controller.kdp"``).
+    value : object
+        A Python or NumPy real (``np.float32``, ``np.int64``, a 0-d array); not a bool.
+    lo, hi : float, optional
+        Bounds of the allowed range.
+    lo_open, hi_open : bool
+        Whether the bounds are excluded.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the allowed range.
     """
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
         raise ValueError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
     v = float(value)
     if not math.isfinite(v):
@@ -67,6 +91,11 @@ class System:
         ``"lagrangian"`` (default): the Lagrange equations of the discretised Lagrangian (2.11),
         energy-consistent. ``"thesis"``: the printed equations (2.30)-(2.32)/(3.7)-(3.9), which
         drop the slope-variation terms of the beam rows. See ``docs/model.md``.
+    stiffness_scale : float
+        Factor on the beam's bending stiffness EI relative to the one that sets the time scale
+        (eq. 2.1): the modal stiffnesses ``k_i^4`` become ``stiffness_scale * k_i^4`` and the
+        bare-beam frequencies scale by its square root. 1 (default) is the nominal beam; a plant
+        whose EI is 10 % off its model has 1.1 or 0.9. In (0.01, 100].
 
     The defaults ``omega_p = 24``, ``omega_q = 20`` are the *detuned* set of the non-resonant case
     (Fig. 4.2): far above the m = 1 tuning curves (omega_q* <= 3.52, 2 Omega_3 <= 7.04) and, of a
@@ -81,15 +110,24 @@ class System:
     q_e: float = 0.0
     n_modes: int = 4
     formulation: str = "lagrangian"
+    stiffness_scale: float = 1.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "m", _check_real("m", self.m, lo=0.0, lo_open=True, hi=1e6))
-        set_(self, "omega_p", _check_real("omega_p", self.omega_p, lo=0.0, lo_open=True, hi=1e6))
-        set_(self, "omega_q", _check_real("omega_q", self.omega_q, lo=0.0, lo_open=True, hi=1e6))
-        set_(self, "p_e", _check_real("p_e", self.p_e, lo=-1.0, hi=1.0))
-        set_(self, "q_e", _check_real("q_e", self.q_e, lo=-1.0, hi=1.0))
+        set_(self, "m", check_real("m", self.m, lo=0.0, lo_open=True, hi=1e6))
+        set_(self, "omega_p", check_real("omega_p", self.omega_p, lo=0.0, lo_open=True, hi=1e6))
+        set_(self, "omega_q", check_real("omega_q", self.omega_q, lo=0.0, lo_open=True, hi=1e6))
+        set_(self, "p_e", check_real("p_e", self.p_e, lo=-1.0, hi=1.0))
+        set_(self, "q_e", check_real("q_e", self.q_e, lo=-1.0, hi=1.0))
+        set_(
+            self,
+            "stiffness_scale",
+            check_real("stiffness_scale", self.stiffness_scale, lo=0.01, lo_open=True, hi=100.0),
+        )
         n = self.n_modes
+        if isinstance(n, np.integer):
+            n = int(n)
+            set_(self, "n_modes", n)
         if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_MODES:
             raise ValueError(f"n_modes = {n!r} must be an integer in [1, {MAX_MODES}]")
         if self.formulation not in FORMULATIONS:
@@ -98,16 +136,14 @@ class System:
             )
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (for configs and NetCDF attributes)."""
-        return {
-            "m": self.m,
-            "omega_p": self.omega_p,
-            "omega_q": self.omega_q,
-            "p_e": self.p_e,
-            "q_e": self.q_e,
-            "n_modes": self.n_modes,
-            "formulation": self.formulation,
-        }
+        """Plain-dict form (for configs and NetCDF attributes).
+
+        Returns
+        -------
+        dict
+            One entry per field.
+        """
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)
@@ -186,9 +222,9 @@ class Physical:
 
     def __post_init__(self) -> None:
         for name in ("length", "area", "density", "inertia", "modulus", "mass", "k_p", "k_q"):
-            _check_real(name, getattr(self, name), lo=0.0, lo_open=True)
+            check_real(name, getattr(self, name), lo=0.0, lo_open=True)
         for name in ("p_e", "q_e"):
-            _check_real(name, getattr(self, name))
+            check_real(name, getattr(self, name))
 
     def scales(self) -> Scales:
         """The reference length, time and mass of eq. (2.1)."""
@@ -210,3 +246,58 @@ class Physical:
             n_modes=n_modes,
             formulation=formulation,
         )
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial values (thesis eqs. 2.24-2.25): all velocities zero.
+
+    Parameters
+    ----------
+    tip : float
+        Initial tip deflection ``v_t0`` (units of l); the beam starts in its first mode,
+        ``alpha_1(0) = v_t0 / phi_1(1)`` (``phi_1(1) = 2`` for the clamped-free basis).
+    p, q : float
+        Initial displacements ``p_0``, ``q_0`` of the mass relative to the cart (units of l).
+    """
+
+    tip: float = 0.1
+    p: float = 1e-5
+    q: float = 1e-5
+
+    def __post_init__(self) -> None:
+        for name in ("tip", "p", "q"):
+            object.__setattr__(
+                self, name, check_real(f"initial.{name}", getattr(self, name), lo=-1.0, hi=1.0)
+            )
+
+    def state(self, system: System, tip_value: float = 2.0) -> np.ndarray:
+        """The first-order initial state ``(p, q, alpha, p', q', alpha')``.
+
+        Parameters
+        ----------
+        system : System
+            Gives the number of modes.
+        tip_value : float
+            ``phi_1(1)`` of the basis in use (2 for the clamped-free modes).
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(2 (n + 2),)``.
+        """
+        n = system.n_modes
+        y0 = np.zeros(2 * (n + 2))
+        y0[0] = self.p
+        y0[1] = self.q
+        y0[2] = self.tip / tip_value
+        return y0
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain-dict form (config section ``[initial]``).
+
+        Returns
+        -------
+        dict
+        """
+        return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -25,19 +25,19 @@ __all__ = [
 ]
 
 
-def _figure(axes: Any, nrows: int, figsize: tuple[float, float]) -> tuple[Figure, np.ndarray]:
+def _figure(ax_in: Any, nrows: int, figsize: tuple[float, float]) -> tuple[Figure, np.ndarray]:
     import matplotlib.pyplot as plt
 
-    if axes is None:
+    if ax_in is None:
         fig, ax = plt.subplots(nrows, 1, sharex=True, figsize=figsize, constrained_layout=True)
         return fig, np.atleast_1d(ax)
-    ax = np.atleast_1d(axes)
+    ax = np.atleast_1d(ax_in)
     return ax[0].figure, ax
 
 
-def response_plot(result: Result, axes: Any = None, title: str | None = None) -> Figure:
+def response_plot(result: Result, ax: Any = None, title: str | None = None) -> Figure:
     """Time response, thesis Fig. 4.2 layout: (a) p, (b) q, (c) beam tip deflection."""
-    fig, ax = _figure(axes, 3, (7.0, 6.5))
+    fig, ax = _figure(ax, 3, (7.0, 6.5))
     for a, (sig, label) in zip(
         ax,
         ((result.p, "(a) p(t)"), (result.q, "(b) q(t)"), (result.tip, "(c) tip deflection v(1,t)")),
@@ -50,7 +50,7 @@ def response_plot(result: Result, axes: Any = None, title: str | None = None) ->
     if title:
         ax[0].set_title(title)
     if not result.complete:
-        ax[0].set_title(f"INCOMPLETE: {result.stats.get('message')}", color="red", fontsize=9)
+        ax[0].set_title(f"INCOMPLETE: {result.stats.message}", color="red", fontsize=9)
     return fig
 
 
@@ -58,13 +58,13 @@ _COORD_LABEL = {"t": "t", "s": "s(t)", "m": "m", "sddot": "s''(t)"}
 
 
 def tuning_plot(
-    curve: Any, axes: Any = None, coord: str | None = None, title: str | None = None
+    curve: Any, ax: Any = None, coord: str | None = None, title: str | None = None
 ) -> Figure:
     """Tuning curve, thesis Figs. 3.3/3.4/3.6 layout: (a) omega_q*, (b) Omega_2, Omega_3, (c) sigma.
 
     ``coord`` picks the abscissa (default: the curve's own coordinate; ``"s"`` for Fig. 3.3).
     """
-    fig, ax = _figure(axes, 3, (6.5, 7.0))
+    fig, ax = _figure(ax, 3, (6.5, 7.0))
     coord = coord or curve.coord
     x = curve.x if coord == curve.coord else getattr(curve, coord)
     ax[0].plot(x, curve.omega_q, "k-", lw=1)
@@ -83,10 +83,10 @@ def tuning_plot(
     return fig
 
 
-def omega_sweep_plot(sweeps: Any, axes: Any = None, title: str | None = None) -> Figure:
+def omega_sweep_plot(sweeps: Any, ax: Any = None, title: str | None = None) -> Figure:
     """Omega_2, Omega_3 vs omega_q at fixed times (thesis Fig. 3.2), one panel per sweep."""
     sweeps = list(sweeps)
-    fig, ax = _figure(axes, len(sweeps), (6.5, 3.0 * len(sweeps)))
+    fig, ax = _figure(ax, len(sweeps), (6.5, 3.0 * len(sweeps)))
     for a, sw, tag in zip(ax, sweeps, "abcdefgh", strict=False):
         a.plot(sw.omega_q, sw.omega2, "k-", lw=1, label=r"$\Omega_2$")
         a.plot(sw.omega_q, sw.omega3, "k--", lw=1, label=r"$\Omega_3$")
@@ -101,10 +101,10 @@ def omega_sweep_plot(sweeps: Any, axes: Any = None, title: str | None = None) ->
 
 
 def motion_plot(
-    motion: Any, t_end: float | None = None, axes: Any = None, title: str | None = None
+    motion: Any, t_end: float | None = None, ax: Any = None, title: str | None = None
 ) -> Figure:
     """Prescribed cart motion, thesis Figs. 3.1/3.5 layout: (a) s'(t), (b) s(t)."""
-    fig, ax = _figure(axes, 2, (6.5, 4.5))
+    fig, ax = _figure(ax, 2, (6.5, 4.5))
     t = np.linspace(0.0, t_end or max(motion.t_end, 1.0), 1001)
     s, sd, _ = motion(t)
     ax[0].plot(t, sd, "k-", lw=1)
@@ -123,7 +123,7 @@ def psd_plot(
     spectra: Any,
     omega3: float | None = None,
     beam: Any = None,
-    axes: Any = None,
+    ax: Any = None,
     omega_max: float = 70.0,
     title: str | None = None,
 ) -> Figure:
@@ -133,7 +133,7 @@ def psd_plot(
     multiples of ``omega3`` (even: long dashes) and dash-dot lines the beam frequencies ``beam``.
     """
     spectra = list(spectra)
-    fig, ax = _figure(axes, len(spectra), (7.0, 2.4 * len(spectra)))
+    fig, ax = _figure(ax, len(spectra), (7.0, 2.4 * len(spectra)))
     for a, (label, sp) in zip(ax, spectra, strict=True):
         k = sp.omega <= omega_max
         a.semilogy(sp.omega[k], np.maximum(sp.power[k], 1e-300), "k-", lw=0.6)

@@ -12,7 +12,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-from .result import atomic_write
+from .fileio import atomic_write
 
 __all__ = ["write_report"]
 

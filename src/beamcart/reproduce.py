@@ -31,14 +31,15 @@ from typing import Any
 import numpy as np
 
 from . import metrics, plots, spectral
-from .config import RunConfig, Solver
-from .control import ConstantGains
+from .config import RunConfig
+from .control import ConstantGains, InternalResonanceController
+from .fileio import write_json
+from .integrate import SolverOptions
 from .linear import frequencies
 from .motion import ConstantDeceleration, Trapezoid
-from .params import System
-from .result import Initial, Result
+from .params import Initial, System
+from .result import Result
 from .tuning import (
-    InternalResonanceController,
     sweep_acceleration,
     sweep_mass,
     sweep_omega_q,
@@ -63,7 +64,7 @@ class Case:
     figures: tuple[str, ...]  # response, psd, spectrogram p, q, tip, [zoom q, zoom tip]
     formulation: str = "lagrangian"
 
-    def config(self, solver: Solver) -> RunConfig:
+    def config(self, solver: SolverOptions) -> RunConfig:
         ctl: Any = (
             InternalResonanceController(self.kdp, self.kdq)
             if self.tuned
@@ -363,7 +364,6 @@ def reproduce(
 
     ``out_dir`` must exist; the CLI builds it in a temporary folder and moves it into place.
     """
-    from .cli import write_json
     from .report import write_report
 
     out = Path(out_dir)
@@ -380,7 +380,7 @@ def reproduce(
         written,
     )
     _save(plots.greyscale_plot(), out, "fig4_6", written)
-    solver = Solver(t_end=400.0, rtol=st.rtol, atol=st.atol, sample_dt=st.sample_dt)
+    solver = SolverOptions(t_end=400.0, rtol=st.rtol, atol=st.atol, sample_dt=st.sample_dt)
     results: dict[str, Result] = {}
     cases: dict[str, Any] = {}
     captions = dict(CAPTIONS)
@@ -395,7 +395,8 @@ def reproduce(
             "config_sha256": cfg.digest(),
             "complete": r.complete,
             "solver": {
-                k: r.stats[k] for k in ("steps", "rhs_evals", "rejected", "wall_time", "message")
+                k: getattr(r.stats, k)
+                for k in ("steps", "rhs_evals", "rejected", "wall_time", "message")
             },
             **metrics.summarize(r),
         }

@@ -1,85 +1,156 @@
-"""Simulation results: arrays, derived signals, statistics, xarray/NetCDF export."""
+"""Simulation results: arrays, derived signals, statistics, xarray/NetCDF export.
+
+:func:`run_record` is the one definition of a run's canonical inputs and :func:`run_digest` its
+hash: ``Result.config_sha256``, ``RunConfig.digest()`` (``beamcart run``) and every sweep record
+use it, so the same run carries the same hash wherever it appears.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .fileio import atomic_write, digest
+from .integrate import SolverOptions
+from .model import (
+    D_EB,
+    D_EC,
+    D_EP,
+    D_EQ,
+    D_KDP,
+    D_KDQ,
+    D_KP,
+    D_KQ,
+    D_PC,
+    D_PD,
+    D_S,
+    D_SD,
+    D_TIP,
+    D_UNDER,
+)
 from .motion import Motion
-from .params import System
+from .params import Initial, System
+from .version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
     from matplotlib.figure import Figure
 
-__all__ = ["Initial", "Result", "atomic_write"]
+__all__ = ["Result", "SolverStats", "run_digest", "run_record"]
 
 
-@dataclass(frozen=True)
-class Initial:
-    """Initial values (thesis eqs. 2.24-2.25): all velocities zero.
+def run_record(
+    system: System,
+    motion: Motion,
+    initial: Initial,
+    controller: dict[str, Any],
+    solver: SolverOptions,
+) -> dict[str, Any]:
+    """The canonical inputs of one run (what its hash covers).
 
     Parameters
     ----------
-    tip : float
-        Initial tip deflection ``v_t0``; the beam starts in its first mode,
-        ``alpha_1(0) = v_t0 / phi_1(1) = v_t0 / 2``.
-    p, q : float
-        Initial displacements ``p_0``, ``q_0`` of the mass relative to the cart.
+    system : System
+        The simulated plant.
+    motion : Motion
+        Cart motion.
+    initial : Initial
+        Initial values.
+    controller : dict
+        The controller's config form (with its design model only if it differs from the plant).
+    solver : SolverOptions
+        With ``t_end`` resolved.
+
+    Returns
+    -------
+    dict
+    """
+    return {
+        "system": system.to_dict(),
+        "motion": motion.to_dict(),
+        "initial": initial.to_dict(),
+        "controller": controller,
+        "solver": solver.to_dict(),
+    }
+
+
+def run_digest(
+    system: System,
+    motion: Motion,
+    initial: Initial,
+    controller: dict[str, Any],
+    solver: SolverOptions,
+) -> str:
+    """SHA-256 of :func:`run_record` (:func:`beamcart.fileio.digest`).
+
+    Parameters
+    ----------
+    system, motion, initial, controller, solver
+        As :func:`run_record`.
+
+    Returns
+    -------
+    str
+    """
+    return digest(run_record(system, motion, initial, controller, solver))
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    """What the integration did.
+
+    Attributes
+    ----------
+    method, backend : str
+        Embedded pair and backend used.
+    rtol, atol, sample_dt, t_end : float
+        Settings of the run.
+    steps, rhs_evals : int
+        Accepted steps and right-hand-side evaluations.
+    rejected : int or None
+        Rejected steps (None for the SciPy backend, which does not count them).
+    wall_time, setup_time, diagnostics_time : float
+        Seconds spent integrating, building the kernel and schedule, and computing diagnostics.
+    complete : bool
+        False if the run stopped early.
+    message : str
+        ``"ok"`` or why the run stopped.
+    controller_updates : int
+        Samples taken by a sampled-data controller (0 for a scheduled one).
+    control_time : float
+        Seconds spent in a sampled controller's ``update`` (and measuring for it).
     """
 
-    tip: float = 0.1
-    p: float = 1e-5
-    q: float = 1e-5
+    method: str
+    backend: str
+    rtol: float
+    atol: float
+    sample_dt: float
+    t_end: float
+    steps: int
+    rhs_evals: int
+    rejected: int | None
+    wall_time: float
+    setup_time: float
+    diagnostics_time: float
+    complete: bool
+    message: str
+    controller_updates: int = 0
+    control_time: float = 0.0
 
-    def __post_init__(self) -> None:
-        from .params import _check_real
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-dict form (JSON-ready).
 
-        for name in ("tip", "p", "q"):
-            object.__setattr__(
-                self, name, _check_real(f"initial.{name}", getattr(self, name), lo=-1.0, hi=1.0)
-            )
-
-    def state(self, system: System) -> np.ndarray:
-        """The first-order initial state ``(p, q, alpha, p', q', alpha')``."""
-        n = system.n_modes
-        y0 = np.zeros(2 * (n + 2))
-        y0[0] = self.p
-        y0[1] = self.q
-        y0[2] = self.tip / 2.0  # phi_1(1) = 2
-        return y0
-
-    def to_dict(self) -> dict[str, float]:
-        return {"tip": self.tip, "p": self.p, "q": self.q}
-
-
-def atomic_write(path: str | Path, write: Any) -> Path:
-    """Call ``write(tmp_path)`` then rename the temporary file onto ``path`` atomically.
-
-    The temporary file lives in the destination folder (same filesystem) and is removed if
-    ``write`` fails, so ``path`` is either the complete new file or untouched.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-# column layout of Result.diag (see Kernel.diagnostics)
-_D_EB, _D_EP, _D_EQ, _D_EC, _D_PD, _D_PC, _D_S, _D_SD, _D_TIP, _D_UNDER, _D_KP, _D_KQ = range(12)
+        Returns
+        -------
+        dict
+        """
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,9 +167,15 @@ class Result:
         The inputs.
     controller : dict
         The controller's config form.
-    stats : dict
-        ``steps``, ``rhs_evals``, ``rejected``, ``method``, ``backend``, ``rtol``, ``atol``,
-        ``wall_time`` [s], ``complete`` (bool) and ``message``.
+    stats : SolverStats
+        What the integration did.
+    diag : numpy.ndarray
+        Per-sample diagnostics, columns :data:`beamcart.model.DIAG_COLUMNS`.
+    options : SolverOptions
+        The solver settings (``t_end`` resolved).
+    config_sha256 : str
+        Hash of the run's inputs (:func:`run_digest`), equal to ``RunConfig.digest()`` of the
+        config that describes the same run.
     """
 
     t: np.ndarray
@@ -107,8 +184,10 @@ class Result:
     motion: Motion
     initial: Initial
     controller: dict[str, Any]
-    stats: dict[str, Any]
+    stats: SolverStats
     diag: np.ndarray = field(repr=False)
+    options: SolverOptions = field(default_factory=SolverOptions)
+    config_sha256: str = ""
 
     # -- named signals -------------------------------------------------------------------
     @property
@@ -131,54 +210,62 @@ class Result:
         return self.y[:, 2 : 2 + self.n_modes]
 
     @property
-    def p_dot(self) -> np.ndarray:
+    def pdot(self) -> np.ndarray:
+        """Rate of p."""
         return self.y[:, self.n_modes + 2]
 
     @property
-    def q_dot(self) -> np.ndarray:
+    def qdot(self) -> np.ndarray:
+        """Rate of q."""
         return self.y[:, self.n_modes + 3]
 
     @property
-    def alpha_dot(self) -> np.ndarray:
+    def alphadot(self) -> np.ndarray:
+        """Modal rates ``(len(t), n)``."""
         return self.y[:, self.n_modes + 4 :]
 
     @property
     def s(self) -> np.ndarray:
         """Cart position."""
-        return self.diag[:, _D_S]
+        return self.diag[:, D_S]
 
     @property
-    def s_dot(self) -> np.ndarray:
-        """Cart speed."""
-        return self.diag[:, _D_SD]
+    def sdot(self) -> np.ndarray:
+        """Cart speed s'(t)."""
+        return self.diag[:, D_SD]
 
     @property
     def tip(self) -> np.ndarray:
         """Beam tip deflection ``v(1, t)``."""
-        return self.diag[:, _D_TIP]
+        return self.diag[:, D_TIP]
 
     @property
     def under_cart(self) -> np.ndarray:
         """Beam deflection under the cart ``v(s(t), t)``."""
-        return self.diag[:, _D_UNDER]
+        return self.diag[:, D_UNDER]
 
     @property
     def energy(self) -> np.ndarray:
         """Mechanical energy of beam and mass relative to the cart (``docs/model.md``)."""
-        return self.diag[:, _D_EB : _D_EC + 1].sum(axis=1)
+        return self.diag[:, D_EB : D_EC + 1].sum(axis=1)
 
     @property
     def energy_parts(self) -> dict[str, np.ndarray]:
         """``beam``, ``p``, ``q`` and ``coupling`` parts of :attr:`energy`."""
         return {
             name: self.diag[:, c]
-            for name, c in (("beam", _D_EB), ("p", _D_EP), ("q", _D_EQ), ("coupling", _D_EC))
+            for name, c in (("beam", D_EB), ("p", D_EP), ("q", D_EQ), ("coupling", D_EC))
         }
 
     @property
     def gains(self) -> dict[str, np.ndarray]:
-        """Position gains ``K_p(t)``, ``K_q(t)`` applied by the controller."""
-        return {"kp": self.diag[:, _D_KP], "kq": self.diag[:, _D_KQ]}
+        """Gains applied by the controller: ``kp``, ``kq`` (position), ``kdp``, ``kdq``."""
+        return {
+            "kp": self.diag[:, D_KP],
+            "kq": self.diag[:, D_KQ],
+            "kdp": self.diag[:, D_KDP],
+            "kdq": self.diag[:, D_KDQ],
+        }
 
     @property
     def energy_parts_effective(self) -> dict[str, np.ndarray]:
@@ -192,8 +279,8 @@ class Result:
         out = self.energy_parts
         dp = self.p - s.p_e
         dq = self.q - s.q_e
-        out["p"] = out["p"] - 0.5 * s.m * self.diag[:, _D_KP] * dp**2
-        out["q"] = out["q"] - 0.5 * s.m * self.diag[:, _D_KQ] * dq**2
+        out["p"] = out["p"] - 0.5 * s.m * self.diag[:, D_KP] * dp**2
+        out["q"] = out["q"] - 0.5 * s.m * self.diag[:, D_KQ] * dq**2
         return out
 
     @property
@@ -204,17 +291,17 @@ class Result:
     @property
     def power_drive(self) -> np.ndarray:
         """Power the cart drive feeds into :attr:`energy`."""
-        return self.diag[:, _D_PD]
+        return self.diag[:, D_PD]
 
     @property
     def power_control(self) -> np.ndarray:
         """Power the feedback (gains) feeds into :attr:`energy`."""
-        return self.diag[:, _D_PC]
+        return self.diag[:, D_PC]
 
     @property
     def complete(self) -> bool:
         """False when the run stopped early (failure or interruption)."""
-        return bool(self.stats.get("complete", False))
+        return bool(self.stats.complete)
 
     # -- summaries & export --------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
@@ -232,41 +319,28 @@ class Result:
             "q": amp(self.q),
             "tip": amp(self.tip),
             "energy": amp(self.energy),
-            "solver": dict(self.stats),
+            "solver": self.stats.to_dict(),
         }
 
     def attrs(self) -> dict[str, Any]:
-        """Metadata recorded with every export: inputs as JSON, version, stats."""
-        from . import __version__
+        """Metadata recorded with every export: inputs as JSON, version, stats, hash.
 
+        Returns
+        -------
+        dict
+        """
         return {
             "beamcart_version": __version__,
+            "config_sha256": self.config_sha256,
             "system": json.dumps(self.system.to_dict()),
             "motion": json.dumps(self.motion.to_dict()),
             "initial": json.dumps(self.initial.to_dict()),
             "controller": json.dumps(self.controller),
-            "solver": json.dumps(self.stats),
+            "solver_options": json.dumps(self.options.to_dict()),
+            "solver": json.dumps(self.stats.to_dict()),
             "complete": int(self.complete),
-            "inputs_sha256": self.inputs_digest(),
             **{f"system_{k}": v for k, v in self.system.to_dict().items()},
         }
-
-    def inputs_digest(self) -> str:
-        """SHA-256 of the inputs (system, motion, initial values, controller, solver settings)."""
-        import hashlib
-
-        keys = ("method", "backend", "rtol", "atol", "sample_dt", "t_end")
-        blob = json.dumps(
-            {
-                "system": self.system.to_dict(),
-                "motion": self.motion.to_dict(),
-                "initial": self.initial.to_dict(),
-                "controller": self.controller,
-                "solver": {k: self.stats.get(k) for k in keys},
-            },
-            sort_keys=True,
-        )
-        return hashlib.sha256(blob.encode()).hexdigest()
 
     def to_xarray(self) -> xr.Dataset:
         """All signals as an :class:`xarray.Dataset` on coordinate ``t`` (and ``mode``)."""
@@ -276,12 +350,12 @@ class Result:
         data = {
             "p": (dims, self.p, {"long_name": "mass displacement along the beam"}),
             "q": (dims, self.q, {"long_name": "mass displacement across the beam"}),
-            "p_dot": (dims, self.p_dot),
-            "q_dot": (dims, self.q_dot),
+            "pdot": (dims, self.pdot),
+            "qdot": (dims, self.qdot),
             "alpha": (("t", "mode"), self.alpha, {"long_name": "modal coordinates"}),
-            "alpha_dot": (("t", "mode"), self.alpha_dot),
+            "alphadot": (("t", "mode"), self.alphadot),
             "s": (dims, self.s, {"long_name": "cart position"}),
-            "s_dot": (dims, self.s_dot, {"long_name": "cart speed"}),
+            "sdot": (dims, self.sdot, {"long_name": "cart speed"}),
             "tip": (dims, self.tip, {"long_name": "beam tip deflection v(1,t)"}),
             "under_cart": (dims, self.under_cart, {"long_name": "deflection under the cart"}),
             "energy": (dims, self.energy, {"long_name": "mechanical energy (cart frame)"}),
@@ -294,6 +368,8 @@ class Result:
             ),
             "kp": (dims, self.gains["kp"], {"long_name": "position gain K_p"}),
             "kq": (dims, self.gains["kq"], {"long_name": "position gain K_q"}),
+            "kdp": (dims, self.gains["kdp"], {"long_name": "velocity gain K_dp"}),
+            "kdq": (dims, self.gains["kdq"], {"long_name": "velocity gain K_dq"}),
         }
         for name, v in self.energy_parts.items():
             data[f"energy_{name}"] = (dims, v)

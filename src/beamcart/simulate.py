@@ -1,26 +1,38 @@
-"""``simulate()``: system + motion + controller -> integrated :class:`~beamcart.Result`.
+"""``simulate()``: plant + motion + controller -> integrated :class:`~beamcart.Result`.
 
-Two backends share the same compiled model (:mod:`beamcart.model`):
+Two backends share the same compiled model (:mod:`beamcart.model`) and tableaux
+(:mod:`beamcart.integrate`):
 
-* ``"fast"`` (default): the whole adaptive loop compiled with numba (:func:`_rk_run`), sampling
+* ``"fast"`` (default): the whole adaptive loop compiled with numba (:func:`rk_run`), sampling
   on the fly at ``sample_dt`` with each method's dense output;
 * ``"scipy"``: SciPy's own ``OdeSolver`` classes stepped from Python, the reference.
 
-Both use SciPy's step-size controller, so they take the same steps up to rounding.
+Both use SciPy's step-size controller, so they take the same steps up to rounding. A run is a
+sequence of *segments*: one for a scheduled controller, one per sample period for a sampled-data
+controller (no step crosses a sample instant; the gains change between segments).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from .control import ConstantGains, Controller
+from .basis import ModeBasis
+from .control import (
+    ConstantGains,
+    Controller,
+    Gains,
+    Measurement,
+    SampledController,
+    check_effective_stiffness,
+    is_sampled,
+)
 from .integrate import (
-    METHOD_IDS,
-    METHODS,
     RUN_DIVERGED,
     RUN_DONE,
     RUN_MAX_STEPS,
@@ -28,25 +40,27 @@ from .integrate import (
     RUN_PAUSED,
     RUN_SINGULAR,
     RUN_STEP_TOO_SMALL,
-    _rk_run,
-    scipy_method,
-    tableau_arrays,
+    TABLEAUX,
+    LoopOptions,
+    LoopWork,
+    SolverOptions,
+    rk_run,
+    scipy_solver_class,
 )
-from .model import Kernel, make_kernel
+from .model import GAIN_CHANNELS, Kernel, frame, make_kernel
 from .motion import Motion
-from .params import System, _check_real
-from .result import Initial, Result
+from .params import Initial, System
+from .result import Result, SolverStats, run_digest
 
-__all__ = ["BACKENDS", "simulate"]
+__all__ = ["simulate", "validate_inputs"]
 
-BACKENDS = ("fast", "scipy")
 MAX_SAMPLES = 20_000_000
 #: a state component beyond this (1000 beam lengths, or rates to match) means divergence
 Y_LIMIT = 1e3
 #: smallest step allowed, relative to t_end (SciPy's own floor is 10 ulp of t)
 H_FLOOR_REL = 1e-13
-#: default step budget of one run
-MAX_STEPS = 10_000_000
+#: most sample periods a sampled-data controller may have in one run
+MAX_CONTROL_SAMPLES = 10_000_000
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
@@ -57,50 +71,84 @@ def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
     return t
 
 
-def _validate(
-    system: Any,
-    motion: Any,
-    initial: Any,
-    t_end: Any,
-    method: Any,
-    rtol: Any,
-    atol: Any,
-    sample_dt: Any,
-    backend: Any,
-    max_step: Any,
-) -> tuple[float, ...]:
+def default_t_end(motion: Motion) -> float:
+    """The final time when none is given: the end of the profile (100 for a cart at rest).
+
+    Parameters
+    ----------
+    motion : Motion
+
+    Returns
+    -------
+    float
+    """
+    return motion.t_end if motion.t_end > 0 else 100.0
+
+
+def validate_inputs(
+    system: Any, motion: Any, initial: Any, options: SolverOptions, controller: Any = None
+) -> float:
+    """Check everything :func:`simulate` checks before it runs; returns the final time.
+
+    Parameters
+    ----------
+    system, motion, initial : object
+        Must be a :class:`System`, a :class:`~beamcart.motion.Motion` and an :class:`Initial`.
+    options : SolverOptions
+        Solver settings.
+    controller : object, optional
+        A scheduled or sampled-data controller.
+
+    Returns
+    -------
+    float
+        ``t_end``.
+
+    Raises
+    ------
+    ValueError
+        With a one-line message naming the offending input.
+    """
     if not isinstance(system, System):
         raise ValueError(f"system must be a beamcart.System, got {type(system).__name__}")
     if not isinstance(motion, Motion):
         raise ValueError(f"motion must be a beamcart motion profile, got {type(motion).__name__}")
     if not isinstance(initial, Initial):
         raise ValueError(f"initial must be a beamcart.Initial, got {type(initial).__name__}")
-    t_end = _check_real("t_end", t_end, lo=0.0, lo_open=True, hi=1e7)
-    rtol = _check_real("rtol", rtol, lo=1e-14, hi=0.1)
-    atol = _check_real("atol", atol, lo=1e-300, hi=1.0)
-    sample_dt = _check_real("sample_dt", sample_dt, lo=0.0, lo_open=True, hi=t_end)
-    max_step = (
-        _check_real("max_step", max_step, lo=0.0, lo_open=True)
-        if math.isfinite(float(max_step))
-        else math.inf
-    )
-    if t_end / sample_dt > MAX_SAMPLES:
+    if not isinstance(options, SolverOptions):
+        raise ValueError(f"solver must be a beamcart.SolverOptions, got {type(options).__name__}")
+    if controller is not None and not (
+        is_sampled(controller) or isinstance(controller, Controller)
+    ):
         raise ValueError(
-            f"sample_dt = {sample_dt:g} gives {t_end / sample_dt:.3g} samples over t_end = "
-            f"{t_end:g}; at most {MAX_SAMPLES:.0e} are allowed (raise sample_dt)"
+            f"controller must be a beamcart controller (ConstantGains, "
+            f"InternalResonanceController or a sampled-data controller), got {controller!r}"
         )
-    if method not in METHODS:
-        raise ValueError(f"method = {method!r} is not one of {', '.join(METHODS)}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend = {backend!r} is not one of {', '.join(BACKENDS)}")
-    if backend == "fast" and method not in METHOD_IDS:
-        raise ValueError(f"method = {method!r} needs backend='scipy' (fast: DOP853, RKF45)")
+    t_end = options.t_end if options.t_end is not None else default_t_end(motion)
+    if options.sample_dt > t_end:
+        raise ValueError(
+            f"sample_dt = {options.sample_dt:g} is larger than t_end = {t_end:g}; it must be <="
+        )
+    if t_end / options.sample_dt > MAX_SAMPLES:
+        raise ValueError(
+            f"sample_dt = {options.sample_dt:g} gives {t_end / options.sample_dt:.3g} samples "
+            f"over t_end = {t_end:g}; at most {MAX_SAMPLES:.0e} are allowed (raise sample_dt)"
+        )
     if t_end > motion.t_end and not motion.ends_at_rest():
         raise ValueError(
             f"t_end = {t_end:g} runs past the end of the motion profile ({motion.t_end:g}), "
             "which does not end at rest; extend the profile or shorten t_end"
         )
-    return t_end, rtol, atol, sample_dt, max_step
+    if controller is not None and is_sampled(controller):
+        from .params import check_real
+
+        dt_c = check_real("controller.dt_c", controller.dt_c, lo=0.0, lo_open=True)
+        if t_end / dt_c > MAX_CONTROL_SAMPLES:
+            raise ValueError(
+                f"controller.dt_c = {dt_c:g} gives {t_end / dt_c:.3g} control samples; at most "
+                f"{MAX_CONTROL_SAMPLES:.0e} are allowed"
+            )
+    return t_end
 
 
 class _Progress:
@@ -137,179 +185,261 @@ def _diverged(t: float) -> str:
     )
 
 
-def _collapsed(t: float, h: float) -> str:
-    return f"step size collapsed to {h:.3g} at t = {t:.6g} (the solution is not smooth there)"
+def _collapsed(t: float, h: float, why: str = "") -> str:
+    detail = f": {why}" if why else " (the solution is not smooth there)"
+    return f"step size collapsed to {h:.3g} at t = {t:.6g}{detail}"
 
 
 def _too_many(t: float, n: int) -> str:
     return f"stopped after {n} steps at t = {t:.6g} (max_steps; raise it or loosen rtol)"
 
 
-def _run_scipy(
-    kernel: Kernel,
-    y0: np.ndarray,
-    t_out: np.ndarray,
-    method: str,
-    rtol: float,
-    atol: float,
-    max_step: float,
-    progress: _Progress,
-    max_steps: int = MAX_STEPS,
-) -> tuple[int, dict[str, Any], str]:
-    """Step SciPy's solver; returns (samples filled, counters, failure message or '')."""
-    cls = scipy_method(method)
-    if isinstance(cls, str):
-        from scipy.integrate import DOP853 as _D
-        from scipy.integrate import RK45 as _R
-
-        cls = {"DOP853": _D, "RK45": _R}[cls]
-    y_out = np.empty((t_out.size, y0.size))
-    y_out[0] = y0
-    filled = 1
-    t_end = float(t_out[-1])
-    solver = cls(kernel.rhs, 0.0, y0.copy(), t_end, rtol=rtol, atol=atol, max_step=max_step)
-    steps = 0
-    message = ""
-    while solver.status == "running":
-        try:
-            solver.step()
-        except FloatingPointError as exc:
-            message = str(exc)
-            break
-        except KeyboardInterrupt:
-            message = f"interrupted by the user at t = {solver.t:.6g}"
-            break
-        if solver.status == "failed":
-            message = (
-                f"step size collapsed at t = {solver.t:.6g} ({solver._messages})"
-                if hasattr(solver, "_messages")
-                else f"step size collapsed at t = {solver.t:.6g}"
-            )
-            break
-        steps += 1
-        if not np.all(np.isfinite(solver.y)):
-            message = f"non-finite state at t = {solver.t:.6g}"
-            break
-        if np.max(np.abs(solver.y)) > Y_LIMIT:
-            message = _diverged(solver.t)
-            break
-        if solver.step_size is not None and solver.step_size < H_FLOOR_REL * t_end:
-            message = _collapsed(solver.t, solver.step_size)
-            break
-        if steps >= max_steps:
-            message = _too_many(solver.t, max_steps)
-            break
-        j = filled
-        while j < t_out.size and t_out[j] <= solver.t:
-            j += 1
-        if j > filled:
-            sol = solver.dense_output()
-            y_out[filled:j] = sol(t_out[filled:j]).T
-            filled = j
-        progress.update(solver.t)
-    counters = {"steps": steps, "rhs_evals": int(solver.nfev), "rejected": None}
-    return filled, {"y": y_out, **counters}, message
+_SINGULAR = (
+    "mass matrix not positive definite at t = {t:.6g} (slope under the cart too large for the "
+    "small-slope model, m th^2 |phi|^2 >= 1)"
+)
 
 
-def _failure_message(code: int, state: np.ndarray, max_steps: int) -> str:
-    """Message for a compiled-loop result code ('' when the run completed)."""
-    message = ""
+def failure_message(code: int, t: float, h: float, max_steps: int) -> str:
+    """Message for a compiled-loop result code ('' when the segment completed).
+
+    Parameters
+    ----------
+    code : int
+        Result code of :func:`beamcart.integrate.rk_run`.
+    t, h : float
+        Time and step size where it stopped.
+    max_steps : int
+        The step budget.
+
+    Returns
+    -------
+    str
+    """
     if code == RUN_STEP_TOO_SMALL:
-        message = _collapsed(state[0], state[1])
-    elif code == RUN_DIVERGED:
-        message = _diverged(state[0])
-    elif code == RUN_MAX_STEPS:
-        message = _too_many(state[0], max_steps)
-    elif code == RUN_NONFINITE:
-        message = f"non-finite state (NaN/Inf) at t = {state[0]:.6g}"
-    elif code == RUN_SINGULAR:
-        message = (
-            f"mass matrix not positive definite at t = {state[0]:.6g} (slope under the "
-            "cart too large for the small-slope model)"
-        )
-    elif code != RUN_DONE:  # pragma: no cover
-        message = f"integrator returned code {code}"
-    return message
+        return _collapsed(t, h)
+    if code == RUN_DIVERGED:
+        return _diverged(t)
+    if code == RUN_MAX_STEPS:
+        return _too_many(t, max_steps)
+    if code == RUN_NONFINITE:
+        return f"non-finite state (NaN/Inf) at t = {t:.6g}"
+    if code == RUN_SINGULAR:
+        return _SINGULAR.format(t=t)
+    if code not in (RUN_DONE, RUN_PAUSED):  # pragma: no cover
+        return f"integrator returned code {code}"
+    return ""
+
+
+class _Run:
+    """The state of one integration: samples, counters, the controller's gain history."""
+
+    def __init__(self, kernel: Kernel, y0: np.ndarray, t_out: np.ndarray) -> None:
+        self.kernel = kernel
+        self.t_out = t_out
+        self.y_out = np.empty((t_out.size, y0.size))
+        self.y_out[0] = y0
+        self.filled = 1
+        self.y = y0.copy()
+        self.t = 0.0
+        self.h = 0.0  # step to continue with (0: choose one)
+        self.steps = 0
+        self.nfev = 0
+        self.rejected: int | None = 0
+        self.message = ""
+        self.updates: list[tuple[float, np.ndarray]] = []
+        self.control_time = 0.0
+
+
+def _measure(kernel: Kernel, motion: Motion, t: float, y: np.ndarray) -> Measurement:
+    n = kernel.n_modes
+    frame(t, y, kernel.data, kernel.work)
+    ev = kernel.work.ev
+    alpha, alphadot = y[2 : 2 + n], y[n + 4 :]
+    return Measurement(
+        t=t,
+        s=float(ev[0, 0]),
+        sdot=float(ev[1, 0]),
+        sddot=float(ev[2, 0]),
+        p=float(y[0]),
+        q=float(y[1]),
+        pdot=float(y[n + 2]),
+        qdot=float(y[n + 3]),
+        tip=float(kernel.data.tip @ alpha),
+        tip_rate=float(kernel.data.tip @ alphadot),
+        under_cart=float(kernel.work.ph[0] @ alpha),
+        state=y.copy(),
+    )
+
+
+def _apply_gains(run: _Run, ctl: Any, system: System, motion: Motion) -> bool:
+    """Ask a sampled controller for gains at ``run.t``; False (and a message) if unusable."""
+    c0 = time.perf_counter()
+    g = ctl.update(_measure(run.kernel, motion, run.t, run.y))
+    run.control_time += time.perf_counter() - c0
+    if not isinstance(g, Gains):
+        raise ValueError(f"a sampled controller's update() must return beamcart.Gains, got {g!r}")
+    try:
+        check_effective_stiffness(system, g.kp, g.kq, f" (returned at t = {run.t:.6g})")
+    except ValueError as exc:
+        run.message = str(exc)
+        return False
+    run.kernel.data.gc[:, 0, :] = g.as_array()
+    run.updates.append((run.t, g.as_array()))
+    return True
+
+
+def _segments(t_end: float, ctl: Any) -> np.ndarray:
+    """End times of the integration segments (sample instants of a sampled controller)."""
+    if not is_sampled(ctl):
+        return np.array([t_end])
+    dt_c = float(ctl.dt_c)
+    k = np.arange(1, math.floor(t_end / dt_c * (1 + 1e-12)) + 1) * dt_c
+    k = k[k < t_end * (1 - 1e-12)]
+    return np.append(k, t_end)
 
 
 def _run_fast(
-    kernel: Kernel,
-    y0: np.ndarray,
-    t_out: np.ndarray,
-    method: str,
-    rtol: float,
-    atol: float,
-    max_step: float,
+    run: _Run,
+    options: SolverOptions,
+    ends: np.ndarray,
+    before_segment: Callable[[], bool],
     progress: _Progress,
-    max_steps: int = MAX_STEPS,
-) -> tuple[int, dict[str, Any], str]:
-    A, B, C, E, E3, E5, D = tableau_arrays(method)
-    n = y0.size
-    y = y0.copy()
-    f = kernel.rhs(0.0, y)
-    y_out = np.empty((t_out.size, n))
-    y_out[0] = y0
-    counters = np.array([1, 0, 1, 0], dtype=np.int64)  # next sample, steps, rhs evals, rejected
-    state = np.array([0.0, 0.0])
-    work = (kernel.work_M, kernel.work_f, kernel.work_ph, kernel.work_ev, kernel.work_gv)
-    stages = max(B.size + 1, 16)
-    K = np.zeros((stages, n))
-    ytmp, ynew, fnew, scale = (np.zeros(n) for _ in range(4))
-    Fw = np.zeros((7, n))
-    t_end = float(t_out[-1])
-    chunk = t_end / 200.0  # pause points for progress and Ctrl-C; they do not alter the steps
-    code = RUN_PAUSED
-    message = ""
-    try:
-        while code == RUN_PAUSED:
-            t_pause = min(state[0] + chunk, t_end)
-            code = _rk_run(
-                METHOD_IDS[method],
-                A,
-                B,
-                C,
-                E,
-                E3,
-                E5,
-                D,
-                state,
-                y,
-                f,
-                t_end,
-                t_pause,
-                rtol,
-                atol,
-                max_step,
-                t_out,
-                y_out,
-                counters,
-                kernel.args(),
-                work,
-                K,
-                ytmp,
-                ynew,
-                fnew,
-                scale,
-                Fw,
-                H_FLOOR_REL * t_end,
-                Y_LIMIT,
-                max_steps,
-            )
-            progress.update(state[0])
-    except KeyboardInterrupt:
-        message = f"interrupted by the user at t = {state[0]:.6g}"
-    if not message:
-        message = _failure_message(code, state, max_steps)
-    return (
-        int(counters[0]),
-        {
-            "y": y_out,
-            "steps": int(counters[1]),
-            "rhs_evals": int(counters[2]),
-            "rejected": int(counters[3]),
-        },
-        message,
+) -> None:
+    kernel = run.kernel
+    tab = TABLEAUX[options.method].loop_arrays()
+    t_end = float(ends[-1])
+    opts = LoopOptions(
+        rtol=options.rtol,
+        atol=options.atol,
+        max_step=options.max_step,
+        h_floor=H_FLOOR_REL * t_end,
+        y_limit=Y_LIMIT,
+        max_steps=options.max_steps,
     )
+    n = run.y.size
+    lw = LoopWork.for_tableau(tab, n)
+    counters = np.array([1, 0, 0, 0], dtype=np.int64)  # next sample, steps, rhs evals, rejected
+    state = np.array([0.0, 0.0])
+    f = np.empty(n)
+    chunk = t_end / 200.0  # pause points for progress and Ctrl-C; they do not alter the steps
+    y = run.y
+    try:
+        for tb in ends:
+            if not before_segment():
+                break
+            f[:] = kernel.rhs(state[0], y)
+            counters[2] += 1
+            code = RUN_PAUSED
+            while code == RUN_PAUSED:
+                t_pause = min(state[0] + chunk, tb)
+                code = rk_run(
+                    tab,
+                    opts,
+                    kernel.data,
+                    kernel.work,
+                    lw,
+                    state,
+                    y,
+                    f,
+                    float(tb),
+                    t_pause,
+                    run.t_out,
+                    run.y_out,
+                    counters,
+                )
+                run.t = float(state[0])
+                progress.update(run.t)
+            run.message = failure_message(code, state[0], state[1], options.max_steps)
+            if run.message:
+                break
+    except FloatingPointError as exc:  # the state at a segment start is already singular
+        run.message = str(exc)
+    except KeyboardInterrupt:
+        run.message = f"interrupted by the user at t = {state[0]:.6g}"
+    run.t = float(state[0])
+    run.filled = int(counters[0])
+    run.steps, run.nfev, run.rejected = int(counters[1]), int(counters[2]), int(counters[3])
+
+
+def _run_scipy(
+    run: _Run,
+    options: SolverOptions,
+    ends: np.ndarray,
+    before_segment: Callable[[], bool],
+    progress: _Progress,
+) -> None:
+    """Step SciPy's solver, one solver object per segment."""
+    cls = scipy_solver_class(options.method)
+    t_end = float(ends[-1])
+    t_out = run.t_out
+    run.rejected = None  # SciPy does not report rejections
+    first: float | None = None
+    try:
+        for tb in ends:
+            if not before_segment():
+                return
+            solver = cls(
+                run.kernel.rhs,
+                run.t,
+                run.y.copy(),
+                float(tb),
+                rtol=options.rtol,
+                atol=options.atol,
+                max_step=options.max_step,
+                first_step=first,
+            )
+            try:
+                while solver.status == "running":
+                    why = solver.step()
+                    if solver.status == "failed":
+                        run.message = _collapsed(solver.t, solver.step_size or 0.0, why or "")
+                        break
+                    run.steps += 1
+                    if not np.all(np.isfinite(solver.y)):
+                        run.message = f"non-finite state (NaN/Inf) at t = {solver.t:.6g}"
+                        break
+                    if np.max(np.abs(solver.y)) > Y_LIMIT:
+                        run.message = _diverged(solver.t)
+                        break
+                    # a last step that is only the rounding remainder up to t_bound is fine
+                    if (
+                        solver.status == "running"
+                        and solver.step_size is not None
+                        and solver.step_size < H_FLOOR_REL * t_end
+                    ):
+                        run.message = _collapsed(solver.t, solver.step_size)
+                        break
+                    if run.steps >= options.max_steps:
+                        run.message = _too_many(solver.t, options.max_steps)
+                        break
+                    j = run.filled
+                    while j < t_out.size and t_out[j] <= solver.t:
+                        j += 1
+                    if j > run.filled:
+                        sol = solver.dense_output()
+                        run.y_out[run.filled : j] = sol(t_out[run.filled : j]).T
+                        run.filled = j
+                    progress.update(solver.t)
+            finally:
+                run.nfev += int(solver.nfev)
+                run.t = float(solver.t)
+                run.y = np.asarray(solver.y, dtype=float).copy()
+            if run.message:
+                return
+            first = solver.step_size if solver.step_size and solver.step_size > 0 else None
+    except FloatingPointError as exc:
+        run.message = str(exc)
+    except KeyboardInterrupt:
+        run.message = f"interrupted by the user at t = {run.t:.6g}"
+
+
+def _gain_history(run: _Run, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """The held gains of a sampled run as a piecewise-constant schedule (four channels)."""
+    times = [u[0] for u in run.updates]
+    values = np.array([u[1] for u in run.updates]).reshape(-1, len(GAIN_CHANNELS))
+    breaks = np.array([*times, max(t_end, times[-1] + 1.0)])
+    return breaks, np.ascontiguousarray(values[:, None, :])
 
 
 def simulate(
@@ -317,94 +447,120 @@ def simulate(
     motion: Motion,
     initial: Initial | None = None,
     t_end: float | None = None,
-    controller: Controller | None = None,
+    controller: Controller | SampledController | None = None,
     *,
-    method: str = "DOP853",
-    rtol: float = 1e-8,
-    atol: float = 1e-11,
-    sample_dt: float = 0.01,
-    backend: str = "fast",
-    max_step: float = math.inf,
+    solver: SolverOptions | None = None,
+    basis: ModeBasis | None = None,
     progress: bool = False,
-    max_steps: int = MAX_STEPS,
+    **options: Any,
 ) -> Result:
     """Integrate the equations of motion (eqs. 3.7-3.9) for a prescribed cart motion.
 
     Parameters
     ----------
     system : System
-        Nondimensional parameters and formulation.
+        The simulated system: the *plant*. It may differ from the model a controller designs
+        from (``InternalResonanceController(..., model=nominal)``).
     motion : Motion
         Prescribed cart motion s(t) (e.g. :class:`~beamcart.Trapezoid`).
     initial : Initial, optional
         Initial values (eqs. 2.24-2.25); default ``Initial()`` (Set 1 of Table 4.1).
     t_end : float, optional
-        Final time; default: the end of the motion profile (or 100 for a stationary cart).
-    controller : Controller, optional
+        Final time; overrides ``solver.t_end``. Default: the end of the motion profile (or 100
+        for a stationary cart).
+    controller : Controller or SampledController, optional
         Gains; default no feedback (``ConstantGains()``).
-    method : {"DOP853", "RKF45", "RK45"}
-        Embedded Runge-Kutta pair (``RK45`` only with ``backend="scipy"``).
-    rtol, atol : float
-        Relative and absolute local error tolerances (SciPy's meaning).
-    sample_dt : float
-        Spacing of the output samples (dense output; the steps are chosen adaptively).
-    backend : {"fast", "scipy"}
-        Compiled loop or SciPy's stepper (reference).
-    max_step : float
-        Largest step allowed.
+    solver : SolverOptions, optional
+        Solver settings (defaults: :class:`SolverOptions`).
+    basis : ModeBasis, optional
+        Galerkin basis (default: the clamped-free modes of :func:`beamcart.cantilever`).
     progress : bool
         Show a progress bar over simulated time.
-    max_steps : int
-        Step budget; the run stops (incomplete, with a message) when it is spent. Runs also stop
-        when a state component exceeds 1e3 (divergence) or the step falls below 1e-13 t_end.
+    **options
+        Any field of :class:`SolverOptions` (``method``, ``backend``, ``rtol``, ``atol``,
+        ``sample_dt``, ``max_step``, ``max_steps``), overriding ``solver``.
 
     Returns
     -------
     Result
-        With ``stats["complete"]`` False (and a message) if the run stopped early; the samples
-        up to that time are kept. Ctrl-C stops the run the same way.
+        With ``stats.complete`` False (and a message) if the run stopped early; the samples up
+        to that time are kept. Ctrl-C stops the run the same way. Runs also stop when a state
+        component exceeds 1e3 (divergence) or the step falls below 1e-13 t_end.
+
+    Raises
+    ------
+    ValueError
+        For invalid inputs (the message names the field).
     """
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-        raise ValueError(f"max_steps = {max_steps!r} must be a positive integer")
+    names = {f.name for f in dataclasses.fields(SolverOptions)}
+    unknown = sorted(set(options) - names)
+    if unknown:
+        raise ValueError(
+            f"simulate() got an unknown option {unknown[0]!r} (solver options: "
+            f"{', '.join(sorted(names))})"
+        )
+    opts = solver if solver is not None else SolverOptions()
+    if not isinstance(opts, SolverOptions):
+        raise ValueError(f"solver must be a beamcart.SolverOptions, got {type(opts).__name__}")
+    if t_end is not None:
+        options["t_end"] = t_end
+    if options:
+        opts = dataclasses.replace(opts, **options)
     initial = Initial() if initial is None else initial
-    ctl: Controller = ConstantGains() if controller is None else controller
-    if t_end is None:
-        t_end = motion.t_end if isinstance(motion, Motion) and motion.t_end > 0 else 100.0
-    t_end, rtol, atol, sample_dt, max_step = _validate(
-        system, motion, initial, t_end, method, rtol, atol, sample_dt, backend, max_step
-    )
+    ctl: Any = ConstantGains() if controller is None else controller
+    t_end_ = validate_inputs(system, motion, initial, opts, ctl)
+    opts = dataclasses.replace(opts, t_end=t_end_)  # the record holds the resolved time
+    if getattr(ctl, "model", None) is not None and ctl.model == system:
+        ctl = dataclasses.replace(ctl, model=None)  # a perfect model is the default
     setup0 = time.perf_counter()
-    gains = ctl.schedule(system, motion, t_end)
-    kernel = make_kernel(system, motion, gains, kdp=ctl.kdp, kdq=ctl.kdq)
-    y0 = initial.state(system)
-    t_out = _sample_times(t_end, sample_dt)
-    bar = _Progress(progress, t_end)
+    sampled = is_sampled(ctl)
+    if sampled:
+        kernel = make_kernel(system, motion, None, basis=basis)
+    else:
+        gains = ctl.schedule(system, motion, t_end_)
+        kernel = make_kernel(system, motion, gains, kdp=ctl.kdp, kdq=ctl.kdq, basis=basis)
+    tip1 = float(kernel.data.tip[0])
+    y0 = initial.state(system, tip_value=2.0 if basis is None else tip1)
+    t_out = _sample_times(t_end_, opts.sample_dt)
+    run = _Run(kernel, y0, t_out)
+    ends = _segments(t_end_, ctl)
+
+    def before_segment() -> bool:
+        return _apply_gains(run, ctl, system, motion) if sampled else True
+
+    bar = _Progress(progress, t_end_)
     wall0 = time.perf_counter()
     setup = wall0 - setup0
-    run = _run_fast if backend == "fast" else _run_scipy
     try:
-        filled, out, message = run(kernel, y0, t_out, method, rtol, atol, max_step, bar, max_steps)
+        (_run_fast if opts.backend == "fast" else _run_scipy)(run, opts, ends, before_segment, bar)
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
-    t = t_out[:filled]
-    y = out.pop("y")[:filled]
-    stats = {
-        **out,
-        "method": method,
-        "backend": backend,
-        "rtol": rtol,
-        "atol": atol,
-        "sample_dt": sample_dt,
-        "t_end": t_end,
-        "wall_time": wall,
-        "setup_time": setup,
-        "complete": message == "",
-        "message": message or "ok",
-    }
+    t = t_out[: run.filled]
+    y = run.y_out[: run.filled]
     diag0 = time.perf_counter()
-    diag = kernel.diagnostics(t, y) if t.size else np.zeros((0, 12))
-    stats["diagnostics_time"] = time.perf_counter() - diag0
+    if sampled and run.updates:
+        gb, gc = _gain_history(run, t_end_)
+        kernel = Kernel(data=kernel.data._replace(gb=gb, gc=gc), work=kernel.work)
+    diag = kernel.diagnostics(t, y)
+    stats = SolverStats(
+        method=opts.method,
+        backend=opts.backend,
+        rtol=opts.rtol,
+        atol=opts.atol,
+        sample_dt=opts.sample_dt,
+        t_end=t_end_,
+        steps=run.steps,
+        rhs_evals=run.nfev,
+        rejected=run.rejected,
+        wall_time=wall,
+        setup_time=setup,
+        diagnostics_time=time.perf_counter() - diag0,
+        complete=run.message == "",
+        message=run.message or "ok",
+        controller_updates=len(run.updates),
+        control_time=run.control_time,
+    )
     return Result(
         t=t,
         y=y,
@@ -414,4 +570,6 @@ def simulate(
         controller=ctl.to_dict(),
         stats=stats,
         diag=diag,
+        options=opts,
+        config_sha256=run_digest(system, motion, initial, ctl.to_dict(), opts),
     )

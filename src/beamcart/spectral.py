@@ -23,7 +23,7 @@ import numpy as np
 import scipy.signal
 from scipy.interpolate import CubicSpline
 
-from .params import _check_real
+from .params import check_real
 
 __all__ = [
     "THESIS_DT",
@@ -53,7 +53,7 @@ def resample(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
         raise ValueError("t must be 1-D with >= 4 samples, matching the first axis of x")
     if np.any(np.diff(t) <= 0):
         raise ValueError("t must be strictly increasing")
-    dt = _check_real("dt", dt, lo=0.0, lo_open=True, hi=float(t[-1] - t[0]))
+    dt = check_real("dt", dt, lo=0.0, lo_open=True, hi=float(t[-1] - t[0]))
     tu = t[0] + dt * np.arange(math.floor((t[-1] - t[0]) / dt + 1e-9) + 1)
     return tu, CubicSpline(t, x, axis=0)(tu)
 
@@ -208,7 +208,7 @@ def label_peaks(
     ``offset`` (omega - k Omega_3), ``parity`` ("even"/"odd"), and ``beam`` (index of a beam
     frequency within ``tol``, default 3 bins, else None).
     """
-    omega3 = _check_real("omega3", omega3, lo=0.0, lo_open=True)
+    omega3 = check_real("omega3", omega3, lo=0.0, lo_open=True)
     tol = 3 * spec.resolution if tol is None else tol
     logp = np.log10(np.maximum(spec.power, 1e-300))
     idx, props = scipy.signal.find_peaks(logp, prominence=0.5)

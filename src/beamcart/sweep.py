@@ -22,7 +22,6 @@ the per-run files, so an interrupted-and-resumed sweep gives exactly the same ta
 from __future__ import annotations
 
 import copy
-import hashlib
 import itertools
 import json
 import math
@@ -37,7 +36,8 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigError, parse_config
-from .result import atomic_write
+from .fileio import atomic_write, digest, write_text
+from .version import __version__
 
 __all__ = ["EXECUTORS", "Sweep", "load_sweep", "run_sweep"]
 
@@ -57,8 +57,13 @@ class Sweep:
         return [_apply(self.base, ov) for ov in self.runs]
 
     def digest(self) -> str:
-        blob = json.dumps({"base": self.base, "runs": list(self.runs)}, sort_keys=True)
-        return hashlib.sha256(blob.encode()).hexdigest()
+        """SHA-256 of the spec (base config and overrides).
+
+        Returns
+        -------
+        str
+        """
+        return digest({"base": self.base, "runs": list(self.runs)})
 
     @property
     def input_names(self) -> list[str]:
@@ -78,8 +83,19 @@ def _apply(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
-def _config_hash(cfg: dict[str, Any]) -> str:
-    return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()
+def config_hash(cfg: dict[str, Any]) -> str:
+    """The canonical hash of one run's config (``RunConfig.digest``, as ``beamcart run``).
+
+    Parameters
+    ----------
+    cfg : dict
+        A run config mapping (already validated by :func:`load_sweep`).
+
+    Returns
+    -------
+    str
+    """
+    return parse_config(cfg).digest()
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -170,24 +186,24 @@ def _run_one(index: int, cfg_dict: dict[str, Any], runs_dir: str) -> dict[str, A
     """Simulate one config and record it (worker side); returns the record."""
     from . import metrics
 
-    digest = _config_hash(cfg_dict)
-    path = _run_file(Path(runs_dir), index, digest)
     t0 = time.perf_counter()
+    cfg = parse_config(cfg_dict)
+    sha = cfg.digest()
+    path = _run_file(Path(runs_dir), index, sha)
     try:
-        cfg = parse_config(cfg_dict)
         r = cfg.simulate()
         row = _flatten_metrics(metrics.summarize(r))
         row.update(
             complete=r.complete,
-            message=r.stats["message"],
-            steps=r.stats["steps"],
-            rhs_evals=r.stats["rhs_evals"],
+            message=r.stats.message,
+            steps=r.stats.steps,
+            rhs_evals=r.stats.rhs_evals,
         )
     except Exception as exc:  # a failing run is recorded, not fatal for the sweep
         row = {"complete": False, "message": f"{type(exc).__name__}: {exc}"}
     record = {
         "index": index,
-        "config_sha256": digest,
+        "config_sha256": sha,
         "row": row,
         "wall_time_s": time.perf_counter() - t0,
         "pid": os.getpid(),
@@ -249,8 +265,7 @@ def _execute(
                 for rec in f.result():
                     path = _run_file(runs_dir, rec["index"], rec["config_sha256"])
                     if not path.exists():  # a remote worker without our filesystem
-                        text = json.dumps(rec, allow_nan=True)
-                        atomic_write(path, lambda tmp, text=text: tmp.write_text(text))
+                        write_text(path, json.dumps(rec, allow_nan=True))
                     on_done(rec)
         finally:
             client.close()
@@ -263,7 +278,7 @@ def _execute(
 def _collect(sweep: Sweep, runs_dir: Path) -> list[dict[str, Any]]:
     rows = []
     for i, cfg in enumerate(sweep.configs()):
-        path = _run_file(runs_dir, i, _config_hash(cfg))
+        path = _run_file(runs_dir, i, config_hash(cfg))
         rec = json.loads(path.read_text())
         rows.append(
             {"run": i, **{k: sweep.runs[i].get(k) for k in sweep.input_names}, **rec["row"]}
@@ -317,18 +332,19 @@ def run_sweep(
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     spec_file = out / "sweep.json"
-    digest = sweep.digest()
+    spec_sha = sweep.digest()
     if spec_file.exists():
         old = json.loads(spec_file.read_text())
-        if old.get("sha256") != digest:
+        if old.get("sha256") != spec_sha:
             raise ValueError(
                 f"{out} holds a different sweep (spec hash {old.get('sha256', '?')[:12]}"
-                f" != {digest[:12]}); use another --out or --force"
+                f" != {spec_sha[:12]}); use another --out or --force"
             )
     else:
         text = json.dumps(
             {
-                "sha256": digest,
+                "sha256": spec_sha,
+                "beamcart_version": __version__,
                 "base": sweep.base,
                 "runs": list(sweep.runs),
                 "batch_size": sweep.batch_size,
@@ -338,9 +354,7 @@ def run_sweep(
         atomic_write(spec_file, lambda tmp: tmp.write_text(text))
     configs = sweep.configs()
     todo = [
-        (i, c)
-        for i, c in enumerate(configs)
-        if not _run_file(runs_dir, i, _config_hash(c)).exists()
+        (i, c) for i, c in enumerate(configs) if not _run_file(runs_dir, i, config_hash(c)).exists()
     ]
     done0 = len(configs) - len(todo)
     say(

@@ -1,4 +1,6 @@
-"""Internal-resonance tuning and the suppression controller (thesis sec. 3.2-3.3, Fig. 3.7).
+"""Internal-resonance tuning (thesis sec. 3.2): omega_q*, omega_p = 2 Omega_3, tuning curves.
+
+The controller that applies these targets along the path lives in :mod:`beamcart.control`.
 
 For a frozen cart state the gap ``sigma = Omega_2 - Omega_3`` between the pair that continues
 from the q mode and beam mode 1 is minimised over ``omega_q`` (``omega_q*``), and
@@ -15,32 +17,29 @@ frequencies veer and sigma cannot reach zero once ``m phi_1(s)^2 > 0``.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from .basis import cantilever
 from .linear import (
     MODELS,
-    _pair_and_slope,
-    _quartic_from_terms,
-    _quartic_terms,
     frequencies,
+    pair_and_slope,
+    quartic_from_terms,
+    quartic_terms,
     sigma_and_slope,
 )
 from .motion import Motion
-from .params import System, _check_real
+from .params import System, check_real
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
 
 __all__ = [
-    "InternalResonanceController",
     "Tuning",
     "TuningCurve",
     "sweep_acceleration",
@@ -85,19 +84,19 @@ def _tune_one_mode(
     """Batched one-mode tuning: ``omega_q*``, Omega_2, Omega_3 for arrays of cart states.
 
     A bracketing root finder (Illinois with safeguarding bisections) on the exact slope of sigma
-    (:func:`beamcart.linear._pair_and_slope`), all states at once, bracketed around the rest-state
+    (:func:`beamcart.linear.pair_and_slope`), all states at once, bracketed around the rest-state
     optimum ``w_1 / sqrt(1 + m phi_1^2)``, until every bracket is below 1e-15 relative. States
     without coupling (``m phi_1^2 < 1e-14``, the cart at the clamp) get ``omega_q* = w_1``.
     """
-    terms = _quartic_terms(system, s, sd, sdd)
+    terms = quartic_terms(system, s, sd, sdd)
     phi1 = terms[0]
-    k14 = cantilever(1).k[0] ** 4
+    k14 = system.stiffness_scale * cantilever(1).k[0] ** 4
     mu = 1.0 + system.m * phi1**2
     w1 = np.sqrt(k14 / mu)
     coupled = system.m * phi1**2 >= 1e-14
 
     def g(w: np.ndarray) -> np.ndarray:
-        return _pair_and_slope(_quartic_from_terms(terms, w), w)[2]
+        return pair_and_slope(quartic_from_terms(terms, w), w)[2]
 
     guess = w1 / np.sqrt(mu)
     lo, hi = 0.5 * guess, 1.5 * guess
@@ -133,7 +132,7 @@ def _tune_one_mode(
         hi, g_hi = np.where(left, hi, x), np.where(left, g_hi, gx)
         side = np.where(left, 1, -1)
     wq = np.where(coupled, 0.5 * (lo + hi), w1)
-    W2, W3, _ = _pair_and_slope(_quartic_from_terms(terms, wq), wq)
+    W2, W3, _ = pair_and_slope(quartic_from_terms(terms, wq), wq)
     return wq, W2.real, W3.real
 
 
@@ -153,9 +152,9 @@ def tune(
     """
     if model not in MODELS:
         raise ValueError(f"model = {model!r} is not one of {', '.join(MODELS)}")
-    s = _check_real("s", s, lo=0.0, hi=1.0)
-    sd = _check_real("sdot", sdot, lo=-10.0, hi=10.0)
-    sdd = _check_real("sddot", sddot, lo=-100.0, hi=100.0)
+    s = check_real("s", s, lo=0.0, hi=1.0)
+    sd = check_real("sdot", sdot, lo=-10.0, hi=10.0)
+    sdd = check_real("sddot", sddot, lo=-100.0, hi=100.0)
     if model == "one_mode":
         wq1, w21, w31 = _tune_one_mode(system, np.array([s]), np.array([sd]), np.array([sdd]))
         return Tuning(
@@ -171,7 +170,7 @@ def tune(
         )
     b = cantilever(1)
     phi1 = float(b.values(s)[0])
-    w1 = math.sqrt(b.k[0] ** 4 / (1.0 + system.m * phi1**2))
+    w1 = math.sqrt(system.stiffness_scale * b.k[0] ** 4 / (1.0 + system.m * phi1**2))
     if system.m * phi1**2 < 1e-14:
         # no coupling (cart at the clamp): sigma = |omega_q - w_1| has its minimum at w_1
         wq = w1
@@ -237,7 +236,10 @@ class TuningCurve:
         names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
         data = {k: ((self.coord,), getattr(self, k)) for k in names if k != self.coord}
         data["sigma"] = ((self.coord,), self.sigma)
-        return xr.Dataset(data, coords={self.coord: self.x}, attrs={"model": self.model})
+        from .version import __version__
+
+        attrs = {"model": self.model, "beamcart_version": __version__, "Conventions": "CF-1.8"}
+        return xr.Dataset(data, coords={self.coord: self.x}, attrs=attrs)
 
     def to_csv(self, path: Any) -> None:
         names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
@@ -372,142 +374,3 @@ def sweep_omega_q(
 
 
 # ------------------------------------------------------------------------------ controller
-def _grid(motion: Motion, t_end: float, dt: float) -> list[np.ndarray]:
-    """Per-piece time grids (pieces of the motion where s'' is smooth), spacing <= dt."""
-    edges = [b for b in motion.breaks if 0.0 <= b < t_end] + [min(t_end, motion.t_end)]
-    edges = sorted(set(edges))
-    grids = []
-    for a, b in itertools.pairwise(edges):
-        if b - a <= 0:
-            continue
-        n = max(4, math.ceil((b - a) / dt) + 1)
-        grids.append(np.linspace(a, b, n))
-    return grids
-
-
-@dataclass(frozen=True)
-class InternalResonanceController:
-    """Position gains that keep the mass tuned along the path, plus velocity damping (Fig. 3.7).
-
-    On a grid along the motion, ``omega_q*(t)`` and ``omega_p*(t) = 2 Omega_3(t)`` are computed
-    (:func:`tune`) and the gains ``K_q = omega_q^2 - omega_q*^2``, ``K_p = omega_p^2 - omega_p*^2``
-    are interpolated by C2 cubic splines, one per piece of the motion profile: the schedule is
-    smooth except where the prescribed acceleration itself jumps (e.g. at t1, t2 of a trapezoid),
-    so it adds no kinks for the adaptive integrator. After the motion ends, the gains hold.
-
-    Parameters
-    ----------
-    kdp, kdq : float
-        Velocity feedback gains (damping) on p and q, >= 0 for damping.
-    tuning : {"one_mode", "n_mode"}
-        Model used for the tuning (the thesis: one mode).
-    grid_dt : float
-        Largest spacing of the tuning grid (time units).
-    """
-
-    kdp: float = 0.0
-    kdq: float = 0.0
-    tuning: str = "one_mode"
-    grid_dt: float = 2.0
-
-    def __post_init__(self) -> None:
-        for name in ("kdp", "kdq"):
-            object.__setattr__(
-                self, name, _check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
-            )
-        if self.tuning not in MODELS:
-            raise ValueError(
-                f"controller.tuning = {self.tuning!r} is not one of {', '.join(MODELS)}"
-            )
-        object.__setattr__(
-            self, "grid_dt", _check_real("controller.grid_dt", self.grid_dt, lo=1e-3, hi=1e4)
-        )
-
-    def targets(self, system: System, motion: Motion, t: np.ndarray) -> TuningCurve:
-        """The tuning curve (target omega_q*, omega_p*) at times ``t``."""
-        return tuning_curve(system, motion, t, self.tuning)
-
-    def schedule(
-        self, system: System, motion: Motion, t_end: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Gain schedule ``(breaks, coeffs)``; the tuning targets are cached.
-
-        The targets omega_q*(t), omega_p*(t) depend on m, n_modes, formulation, the tuning
-        model, the motion and the grid, not on the passive springs or the velocity gains, so a
-        sweep over gains computes them once per process (:func:`_cached_targets`).
-        """
-        key = (
-            system.m,
-            system.n_modes,
-            system.formulation,
-            self.tuning,
-            self.grid_dt,
-            float(t_end),
-            motion.breaks.tobytes(),
-            motion.coeffs.tobytes(),
-        )
-        targets = _cached_targets(key, system, motion, float(t_end), self.tuning, self.grid_dt)
-        return _schedule_from_targets(system, targets, float(t_end))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": "internal_resonance",
-            "kdp": self.kdp,
-            "kdq": self.kdq,
-            "tuning": self.tuning,
-            "grid_dt": self.grid_dt,
-        }
-
-
-_TARGET_CACHE: dict[tuple[Any, ...], Any] = {}
-_TARGET_CACHE_MAX = 64
-
-
-def _cached_targets(
-    key: tuple[Any, ...], system: System, motion: Motion, t_end: float, tuning: str, grid_dt: float
-) -> Any:
-    """Tuning targets per motion piece ``[(grid, omega_p*, omega_q*)]`` and the rest value."""
-    hit = _TARGET_CACHE.get(key)
-    if hit is not None:
-        return hit
-    grids = _grid(motion, t_end, grid_dt)
-    pieces = []
-    for g in grids:
-        cur = tuning_curve(system, motion, g, tuning)
-        pieces.append((g, cur.omega_p, cur.omega_q))
-    rest = None
-    if not grids or t_end > motion.t_end:
-        fin = tune(system, motion.position(motion.t_end if grids else 0.0), 0.0, 0.0, tuning)
-        rest = (fin.omega_p, fin.omega_q)
-    value = (pieces, rest)
-    if len(_TARGET_CACHE) >= _TARGET_CACHE_MAX:
-        _TARGET_CACHE.pop(next(iter(_TARGET_CACHE)))
-    _TARGET_CACHE[key] = value
-    return value
-
-
-def _schedule_from_targets(
-    system: System, targets: Any, t_end: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Splines of K_p = omega_p^2 - omega_p*^2, K_q = omega_q^2 - omega_q*^2 per motion piece."""
-    pieces, rest = targets
-    wp2, wq2 = system.omega_p**2, system.omega_q**2
-    if not pieces:  # the cart never moves (e.g. Stationary): one constant tuning
-        const = [wp2 - rest[0] ** 2, wq2 - rest[1] ** 2]
-        return np.array([0.0, max(t_end, 1.0)]), np.array([[const]])
-    breaks: list[float] = []
-    coeffs: list[np.ndarray] = []
-    for g, wp_t, wq_t in pieces:
-        spl = CubicSpline(g, np.column_stack([wp2 - wp_t**2, wq2 - wq_t**2]), bc_type="not-a-knot")
-        # scipy: c[power (descending), piece, channel] -> ours: [piece, power ascending, channel]
-        coeffs.append(np.transpose(spl.c[::-1], (1, 0, 2)))
-        breaks.extend(g[:-1].tolist())
-    last = float(pieces[-1][0][-1])
-    breaks.append(last)
-    c = np.concatenate(coeffs, axis=0)
-    if rest is not None:  # cart at rest after the motion: hold the final values
-        tail = np.zeros((1, c.shape[1], 2))
-        tail[0, 0] = [wp2 - rest[0] ** 2, wq2 - rest[1] ** 2]
-        c = np.concatenate([c, tail], axis=0)
-        breaks.append(max(t_end, last + 1.0))
-    return np.asarray(breaks), np.ascontiguousarray(c)

@@ -1,0 +1,465 @@
+"""Files beamcart writes: atomic files, JSON, canonical hashes and output folders.
+
+The rules every command follows (``docs/robustness.md``):
+
+* a file is written to a temporary name in its destination folder and renamed onto its final
+  name (:func:`atomic_write`), so a reader sees the old file or the complete new one;
+* an output folder is built in a hidden sibling and moved into place at the end
+  (:class:`OutputDir`); the move is exclusive: two beamcart processes committing the same folder
+  are serialised by a lock on the parent folder, and the second one never replaces the first one's
+  result silently;
+* ``force`` replaces only a folder that beamcart wrote itself (it holds one of beamcart's marker
+  files, :data:`MARKERS`, carrying beamcart's version), never the current directory, one of its
+  parents, the home directory or a filesystem root;
+* files and folders get the permissions the user's umask gives (0666/0777 masked), as any other
+  program's would.
+
+This module is the bottom of the package: it imports no other beamcart module.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+
+__all__ = [
+    "MARKERS",
+    "OutputDir",
+    "OutputError",
+    "atomic_write",
+    "canonical_json",
+    "digest",
+    "json_default",
+    "pid_alive",
+    "write_json",
+    "write_text",
+]
+
+#: Files that mark a folder as written by beamcart (``--force`` replaces only such folders):
+#: ``run``/``reproduce`` write ``summary.json`` and ``sweep`` ``sweep.json`` (JSON with a
+#: ``beamcart_version`` key); ``tune`` writes ``tuning.nc`` (global attribute
+#: ``beamcart_version``).
+MARKERS = ("summary.json", "sweep.json", "tuning.nc")
+
+
+class OutputError(ValueError):
+    """An output path that cannot (or must not) be written; the message says why."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def json_default(o: Any) -> Any:
+    """``default=`` hook of :func:`json.dumps` for NumPy scalars and arrays.
+
+    Parameters
+    ----------
+    o : object
+        The object :mod:`json` could not serialise.
+
+    Returns
+    -------
+    object
+        A plain Python equivalent.
+
+    Raises
+    ------
+    TypeError
+        For anything else.
+    """
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def canonical_json(data: Any) -> str:
+    """The canonical JSON text of ``data``: sorted keys, no spaces, NumPy values as plain ones.
+
+    Parameters
+    ----------
+    data : object
+        JSON-able data (dicts, lists, numbers, strings).
+
+    Returns
+    -------
+    str
+        Equal data give equal text.
+    """
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), default=json_default)
+
+
+def digest(data: Any) -> str:
+    """SHA-256 (hex) of :func:`canonical_json` of ``data``: the one hash beamcart uses.
+
+    Parameters
+    ----------
+    data : object
+        JSON-able data.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    return hashlib.sha256(canonical_json(data).encode()).hexdigest()
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], Any]) -> Path:
+    """Call ``write(tmp_path)``, then rename the temporary file onto ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; its folder is created if needed.
+    write : callable
+        Writes the content to the path it is given.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Notes
+    -----
+    The temporary file lives in the destination folder (same filesystem) and is removed if
+    ``write`` fails, so ``path`` is either the complete new file or untouched. The file gets the
+    permissions of the umask (``mkstemp`` alone would make it 0600).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) atomically (:func:`atomic_write`).
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file.
+    text : str
+        Content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write ``data`` as indented JSON, atomically (:func:`atomic_write`).
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file.
+    data : object
+        JSON-able data; NumPy values are converted, NaN is written as ``NaN``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return write_text(path, json.dumps(data, indent=2, default=json_default, allow_nan=True) + "\n")
+
+
+def pid_alive(pid: int) -> bool:
+    """True if a process with this id exists (it may belong to another user).
+
+    Parameters
+    ----------
+    pid : int
+        Process id.
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def is_beamcart_folder(path: Path) -> bool:
+    """True if ``path`` is a folder that beamcart wrote (a :data:`MARKERS` file with its version).
+
+    Parameters
+    ----------
+    path : Path
+        A folder.
+
+    Returns
+    -------
+    bool
+    """
+    for name in MARKERS:
+        f = path / name
+        if not f.is_file():
+            continue
+        if name.endswith(".json"):
+            try:
+                data = json.loads(f.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue
+            if isinstance(data, dict) and "beamcart_version" in data:
+                return True
+            if name == "sweep.json" and isinstance(data, dict) and "sha256" in data:
+                return True  # sweeps of version 0.1
+        else:
+            try:
+                import h5py
+
+                with h5py.File(f, "r") as h:
+                    if "beamcart_version" in h.attrs:
+                        return True
+            except (OSError, ImportError):
+                continue
+    return False
+
+
+def _protected(path: Path) -> str | None:
+    """Why ``path`` may never be replaced (None if it may)."""
+    p = path.resolve()
+    cwd = Path.cwd().resolve()
+    if p == cwd or p in cwd.parents:
+        return "it is the current directory or one of its parents"
+    if p == Path.home().resolve():
+        return "it is the home directory"
+    if p.parent == p:
+        return "it is a filesystem root"
+    return None
+
+
+def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Path:
+    """Validate an output folder before anything is written; returns it as a :class:`Path`.
+
+    Parameters
+    ----------
+    dest : str or Path
+        The folder a command will create (or replace).
+    force : bool
+        Whether an existing non-empty folder may be replaced.
+    flag : str
+        Name of the option in messages.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputError
+        If the path is a file, lies under a file, is not writable, or exists and may not be
+        replaced (no ``force``, not written by beamcart, or a protected folder).
+    """
+    d = Path(dest)
+    if str(dest).strip() == "":
+        raise OutputError(f"{flag} must not be empty")
+    why = _protected(d)
+    if why is not None:
+        raise OutputError(f"{flag} {d} cannot be an output folder: {why}")
+    if d.exists() and not d.is_dir():
+        raise OutputError(f"{flag} {d} exists and is not a directory")
+    if d.is_dir() and any(d.iterdir()):
+        if not force:
+            raise OutputError(
+                f"{flag} {d} already exists and is not empty (use --force to replace it)"
+            )
+        if not is_beamcart_folder(d):
+            raise OutputError(
+                f"{flag} {d} was not written by beamcart (none of {', '.join(MARKERS)}); --force "
+                "replaces only beamcart's own output folders: choose another or remove it yourself"
+            )
+    # the nearest existing ancestor must be a writable directory
+    anc = d.absolute().parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(f"{flag} {d} lies under {anc}, which is not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {d}: {anc} is not writable")
+    return d
+
+
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """Exclusive lock on ``folder`` (flock on the directory itself: no lock file to leave)."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+class OutputDir:
+    """Build an output folder in a hidden sibling and move it into place at the end.
+
+    Parameters
+    ----------
+    dest : str or Path
+        The folder to create; validated by :func:`check_output_path` before anything is written.
+    force : bool
+        Replace an existing folder that beamcart wrote (only once the new one is complete).
+
+    Notes
+    -----
+    The destination is either absent (until :meth:`commit`) or complete. :meth:`commit` is
+    exclusive: if another process committed the same destination meanwhile and ``force`` is not
+    set, the new result is kept under a fresh name, reported by :class:`OutputError`.
+    """
+
+    def __init__(self, dest: str | Path, force: bool) -> None:
+        self.dest = check_output_path(dest, force)
+        self.force = force
+        self.dest.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale(self.dest.parent)
+        self.tmp = Path(
+            tempfile.mkdtemp(prefix=f".{self.dest.name}.tmp-{os.getpid()}-", dir=self.dest.parent)
+        )
+        os.chmod(self.tmp, 0o777 & ~_umask())
+
+    def path(self, name: str) -> Path:
+        """Path of ``name`` inside the folder being built.
+
+        Parameters
+        ----------
+        name : str
+            File name.
+
+        Returns
+        -------
+        Path
+        """
+        return self.tmp / name
+
+    def commit(self) -> Path:
+        """Move the finished folder onto the destination; returns the destination.
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        OutputError
+            If the destination was filled by someone else meanwhile (and ``force`` is not set,
+            or it is not beamcart's): the result is kept under a name the message gives.
+        """
+        with _locked(self.dest.parent):
+            conflict = None
+            if self.dest.exists() and not (self.dest.is_dir() and not any(self.dest.iterdir())):
+                if not self.force:
+                    conflict = "was written by another process meanwhile"
+                elif not self.dest.is_dir() or not is_beamcart_folder(self.dest):
+                    conflict = "was replaced by something beamcart did not write"
+            if conflict is not None:
+                keep = _free_name(self.dest)
+                os.rename(self.tmp, keep)
+                raise OutputError(
+                    f"{self.dest} {conflict}; nothing was replaced, this result is in {keep}"
+                )
+            if self.dest.exists() and any(self.dest.iterdir()):
+                if _exchange(self.tmp, self.dest):  # one atomic swap: tmp now holds the old one
+                    shutil.rmtree(self.tmp, ignore_errors=True)
+                else:  # no renameat2: two renames (the old folder is kept if killed between)
+                    old = self.dest.with_name(f".{self.dest.name}.tmp-{os.getpid()}-old")
+                    os.rename(self.dest, old)
+                    os.rename(self.tmp, self.dest)
+                    shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(self.tmp, self.dest)  # onto nothing, or onto an empty folder
+        return self.dest
+
+    def discard(self) -> None:
+        """Remove the folder being built (after a failure)."""
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False if unsupported."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    rc = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    return rc == 0
+
+
+def _free_name(dest: Path) -> Path:
+    for i in range(1, 10_000):
+        cand = dest.with_name(f"{dest.name}.{i}")
+        if not cand.exists():
+            return cand
+    raise OutputError(f"no free name next to {dest}")  # pragma: no cover
+
+
+def clean_stale(folder: Path) -> list[Path]:
+    """Remove temporary folders of killed beamcart runs in ``folder`` (owner process gone).
+
+    Parameters
+    ----------
+    folder : Path
+        Where output folders are created.
+
+    Returns
+    -------
+    list of Path
+        The folders removed. Only names beamcart gives its temporary folders
+        (``.<name>.tmp-<pid>-*``) are considered.
+    """
+    removed: list[Path] = []
+    if not folder.is_dir():
+        return removed
+    for p in folder.glob(".*.tmp-*-*"):
+        try:
+            pid = int(p.name.rsplit(".tmp-", 1)[1].split("-", 1)[0])
+        except (IndexError, ValueError):
+            continue
+        if not p.is_dir() or pid == os.getpid() or pid_alive(pid):
+            continue  # in use
+        if p.name.endswith("-old"):
+            # the previous folder, moved aside by a commit that was killed before it finished:
+            # keep it unless its destination is back in place
+            dest = p.with_name(p.name[1:].rsplit(".tmp-", 1)[0])
+            if not dest.exists():
+                continue
+        shutil.rmtree(p, ignore_errors=True)
+        removed.append(p)
+    return removed

@@ -1,0 +1,66 @@
+"""Piecewise polynomials: the one representation of every smooth function of one variable.
+
+Cart profiles s(t) (:mod:`beamcart.motion`), controller gain schedules (:mod:`beamcart.control`)
+and tabulated mode shapes (:class:`beamcart.basis.TabulatedBasis`) are all stored as
+
+    breaks : (pieces + 1,)            increasing breakpoints
+    coeffs : (pieces, order, channels) coeffs[k, j, c] multiplies (x - breaks[k])**j
+
+and evaluated, with two derivatives, by the compiled :func:`pp_eval`. Outside its breakpoints a
+piecewise polynomial is *held*: the value at the nearest end, with zero derivatives.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["pp_eval", "pp_table"]
+
+
+@njit(cache=True)
+def pp_eval(breaks: np.ndarray, coeffs: np.ndarray, t: float, out: np.ndarray) -> None:
+    """Evaluate a piecewise polynomial and its first two derivatives at ``t``.
+
+    ``coeffs[k, j, c]`` multiplies ``(t - breaks[k])**j`` on piece ``k`` for channel ``c``.
+    ``out[0, c]``, ``out[1, c]``, ``out[2, c]`` receive value, first and second derivative.
+    """
+    npieces, order, nch = coeffs.shape
+    hold = False
+    if t <= breaks[0]:
+        k = 0
+        tau = 0.0
+        hold = bool(t < breaks[0])
+    elif t >= breaks[npieces]:
+        k = npieces - 1
+        tau = breaks[npieces] - breaks[k]
+        hold = bool(t > breaks[npieces])
+    else:
+        k = int(np.searchsorted(breaks, t, side="right")) - 1
+        tau = t - breaks[k]
+    for c in range(nch):
+        v = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        for j in range(order - 1, -1, -1):  # Horner for value and both derivatives
+            d2 = d2 * tau + 2.0 * d1
+            d1 = d1 * tau + v
+            v = v * tau + coeffs[k, j, c]
+        out[0, c] = v
+        if hold:
+            out[1, c] = 0.0
+            out[2, c] = 0.0
+        else:
+            out[1, c] = d1
+            out[2, c] = d2
+
+
+@njit(cache=True)
+def pp_table(breaks: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Array (3, len(t), channels) of values and derivatives at many times."""
+    out = np.empty((3, t.size, coeffs.shape[2]))
+    tmp = np.empty((3, coeffs.shape[2]))
+    for a in range(t.size):
+        pp_eval(breaks, coeffs, t[a], tmp)
+        out[:, a, :] = tmp
+    return out
