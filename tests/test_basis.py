@@ -107,3 +107,71 @@ def test_bad_mode_count(bad):
 def test_points_outside_beam_rejected():
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         cantilever(2).values(1.5)
+
+
+# ------------------------------------------------------------------------ the basis seam
+class FlippedCantilever:
+    """The clamped-free modes with every other sign flipped, as a plain Python object.
+
+    A trivially different basis: the physics is the same (the tip response must not change),
+    but the kernel cannot recognise it and must go through the generic (tabulated) path.
+    """
+
+    def __init__(self, n):
+        self.inner = cantilever(n)
+        self.sign = np.array([(-1.0) ** i for i in range(n)])
+
+    @property
+    def n(self):
+        return self.inner.n
+
+    def eval(self, x, derivative=0):
+        return self.inner.eval(x, derivative) * self.sign
+
+    def stiffness(self):
+        return self.inner.k**4
+
+
+def test_tabulated_basis_reproduces_values_and_two_derivatives():
+    from beamcart.basis import tabulate
+
+    b = cantilever(16)
+    tab = tabulate(FlippedCantilever(16))  # default: 1024 pieces
+    x = np.random.default_rng(1).uniform(0, 1, 2000)
+    # measured (docs/model.md): 1.9e-13, 1.6e-11, 2.1e-9 relative to each mode's largest
+    # value; the curvature is limited by rounding (it does not fall with more pieces), the
+    # values and slopes by the h^6 and h^5 interpolation error
+    for d, bound in ((0, 1e-12), (1, 1e-10), (2, 1e-8)):
+        ref = b.eval(x, d) * FlippedCantilever(16).sign
+        scale = np.max(np.abs(ref), axis=0)
+        assert np.max(np.abs(tab.eval(x, d) - ref) / scale) < bound
+    nodes = np.linspace(0, 1, 1025)  # exact at the nodes (up to the rounding of the source)
+    for d in (0, 1):
+        ref = b.eval(nodes, d) * FlippedCantilever(16).sign
+        assert_allclose(tab.eval(nodes, d), ref, rtol=1e-13, atol=1e-13 * np.max(np.abs(ref)))
+
+
+def test_a_second_basis_plugs_in_without_touching_the_kernel():
+    import beamcart as bc
+
+    system = bc.System(m=1.0, n_modes=4)
+    motion = bc.Trapezoid(t1=10, t2=20, t3=30)
+    ctl = bc.ConstantGains(kdp=0.3, kdq=0.3)
+    kw = dict(t_end=30.0, controller=ctl, rtol=1e-10, atol=1e-13)
+    ref = bc.simulate(system, motion, **kw)
+    r = bc.simulate(system, motion, basis=FlippedCantilever(4), **kw)
+    assert r.complete
+    amp = np.max(np.abs(ref.tip))
+    assert np.max(np.abs(r.tip - ref.tip)) < 1e-7 * amp  # same physics
+    assert np.max(np.abs(r.q - ref.q)) < 1e-7 * np.max(np.abs(ref.q))
+    assert_allclose(r.alpha[:, 1], -ref.alpha[:, 1], atol=1e-7 * amp)  # flipped coordinate
+    assert_allclose(r.energy, ref.energy, rtol=1e-7)
+
+
+def test_basis_with_wrong_interface_or_size_is_refused():
+    import beamcart as bc
+
+    with pytest.raises(ValueError, match="basis must supply"):
+        bc.simulate(bc.System(), bc.Stationary(0.5), t_end=1.0, basis=object())
+    with pytest.raises(ValueError, match="3 modes but system.n_modes = 4"):
+        bc.simulate(bc.System(), bc.Stationary(0.5), t_end=1.0, basis=FlippedCantilever(3))

@@ -105,3 +105,38 @@ def test_fast_and_scipy_backends_agree(method, motion, kd):
     assert np.max(np.abs(fast.tip - ref.tip)) < 10 * 1e-8 * np.max(np.abs(ref.tip))
     # accepted steps: same controller, so equal up to rounding-driven drift (few percent)
     assert abs(fast.stats.steps - ref.stats.steps) <= 0.03 * ref.stats.steps
+
+
+def test_every_tableau_checks_its_own_consistency():
+    from beamcart.integrate import TABLEAUX
+
+    for tab in TABLEAUX.values():
+        res = tab.order_residuals(tab.b, tab.order)
+        assert max(res.values()) < 1e-13, tab.name
+        lt = tab.loop_arrays()
+        # dense output: at x = 1 it returns y_new = y + h b.K
+        assert_allclose(lt.P.sum(axis=1)[: tab.stages], tab.b, atol=1e-13)
+    good = dict(c=RKF45.c, A=RKF45.A, b=RKF45.b, b_err=RKF45.b_err, order=4, error_order=4)
+    with pytest.raises(ValueError, match="sum to 1"):
+        Tableau("bad", **{**good, "b": RKF45.b * 1.01})
+    with pytest.raises(ValueError, match="order-5 conditions"):
+        Tableau("bad", **{**good, "order": 5})
+    with pytest.raises(ValueError, match="dense output"):
+        Tableau("bad", **good, dense_P=np.ones((7, 3)))
+
+
+def test_dop853_dense_output_in_the_power_basis_equals_scipys_nested_form():
+    """The loop's power-basis interpolant is SciPy's DOP853 interpolant rewritten exactly."""
+    from scipy.integrate import DOP853 as SciPyDOP853
+
+    rng = np.random.default_rng(3)
+    fun = lambda t, y: np.array([y[1], -y[0] - 0.1 * y[1] ** 3])  # noqa: E731
+    sol = SciPyDOP853(fun, 0.0, np.array([1.0, 0.0]), 10.0, rtol=1e-6)
+    sol.step()
+    dense = sol.dense_output()
+    K = sol.K_extended
+    h = sol.t - sol.t_old
+    P = DOP853.loop_arrays().P
+    for x in rng.uniform(0, 1, 20):
+        mine = sol.y_old + h * ((K.T @ P) @ x ** np.arange(1, P.shape[1] + 1))
+        assert_allclose(mine, dense(sol.t_old + x * h), rtol=1e-13, atol=1e-15)

@@ -118,3 +118,52 @@ def test_effective_energy_equals_passive_without_gains_and_tracks_gains():
     assert_allclose(r.energy_effective, expect, rtol=1e-12)
     # constant gains act as springs of stiffness omega^2 - K: effective energy is conserved
     assert np.ptp(r.energy_effective) / r.energy_effective[0] < 1e-6
+
+
+def test_scipy_backend_failure_keeps_solver_message():
+    """A SciPy step failure reports SciPy's own reason (it came from step()'s return value)."""
+    from beamcart.integrate import SolverOptions
+    from beamcart.simulate import _Progress, _Run, _run_scipy
+
+    class Blowup:
+        """A kernel stand-in whose right-hand side is non-finite from its 200th call on.
+
+        Every retry of the step then fails too, so SciPy's own step() shrinks the step below
+        its floor and reports failure (our guards between steps never see a small step).
+        """
+
+        def __init__(self, kernel):
+            self.kernel = kernel
+            self.n_modes = kernel.n_modes
+            self.calls = 0
+
+        def rhs(self, t, y):
+            self.calls += 1
+            return np.full(y.shape, np.nan) if self.calls > 200 else self.kernel.rhs(t, y)
+
+    from beamcart.model import make_kernel
+
+    system = bc.System()
+    kern = make_kernel(system, bc.Stationary(0.5))
+    y0 = bc.Initial().state(system)
+    run = _Run(Blowup(kern), y0, np.linspace(0.0, 2.0, 21))  # type: ignore[arg-type]
+    opts = SolverOptions(backend="scipy", t_end=2.0)
+    _run_scipy(run, opts, np.array([2.0]), lambda: True, _Progress(False, 2.0))
+    assert run.message.startswith("step size collapsed")
+    assert "spacing between numbers" in run.message  # SciPy's own words
+    assert 0.0 < run.t < 2.0 and run.filled < 21
+
+
+def test_scipy_final_rounding_remainder_is_not_a_collapse():
+    """n = 16, max_step = 1e-4, t_end = 0.5: the last step is a rounding remainder (#10, 15a)."""
+    r = bc.simulate(
+        bc.System(n_modes=16),
+        bc.Stationary(0.5),
+        bc.Initial(tip=1e-3),
+        t_end=0.5,
+        backend="scipy",
+        max_step=1e-4,
+        sample_dt=0.01,
+    )
+    assert r.complete, r.stats.message
+    assert r.t[-1] == 0.5 and r.t.size == 51

@@ -134,3 +134,45 @@ def test_shipped_sweep_example_validates():
     root = Path(__file__).resolve().parents[1]
     sw = load_sweep(root / "examples" / "sweep_gains.toml")
     assert len(sw.runs) == 36
+
+
+def test_one_hash_for_run_sweep_record_and_result(tmp_path):
+    """`beamcart run X`, a one-run sweep of X and the Result carry the same config hash."""
+    import json
+
+    import beamcart as bc
+    from beamcart.config import load_config
+
+    cfg_path = tmp_path / "x.toml"
+    cfg_path.write_text(
+        '[system]\nm = 0.7\n[plant]\nstiffness_scale = 1.05\n[motion]\nkind = "trapezoid"\n'
+        't1 = 4.0\nt2 = 8.0\nt3 = 12.0\n[controller]\nkind = "internal_resonance"\nkdp = 0.2\n'
+        "[solver]\nsample_dt = 0.05\n"
+    )
+    assert main(["run", str(cfg_path), "--out", str(tmp_path / "run"), "--no-plot", "-q"]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    with xr.open_dataset(tmp_path / "run" / "response.nc", engine="h5netcdf") as ds:
+        nc_hash = ds.attrs["config_sha256"]
+    spec = tmp_path / "one.toml"
+    spec.write_text('base = "x.toml"\n[[runs]]\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "sw"), "--executor", "serial"]) == 0
+    (record,) = [json.loads(p.read_text()) for p in (tmp_path / "sw" / "runs").glob("*.json")]
+    cfg = load_config(cfg_path)
+    result = cfg.simulate()
+    api = bc.simulate(
+        cfg.plant_system,
+        cfg.motion,
+        cfg.initial,
+        controller=bc.InternalResonanceController(kdp=0.2, model=cfg.system),
+        sample_dt=0.05,
+    )
+    hashes = {
+        summary["config_sha256"],
+        nc_hash,
+        record["config_sha256"],
+        result.config_sha256,
+        result.attrs()["config_sha256"],
+        api.config_sha256,
+        cfg.digest(),
+    }
+    assert len(hashes) == 1 and len(hashes.pop()) == 64

@@ -89,7 +89,17 @@ def mode_consts(k: float) -> tuple[float, float, float, float]:
     """Per-mode constants of the stable form, ``(ek, sigma, a, den)`` (see :func:`mode_eval`).
 
     ``ek = e^{-k}``, ``den = 2 e^{-k} (sin k + sinh k)``, ``sigma`` as in eq. (2.33) and
-    ``a = (1 - sigma)(sin k + sinh k)``, all formed without overflow.
+    ``a = (1 - sigma)(sin k + sinh k)``, all formed without overflow. Numba-compiled.
+
+    Parameters
+    ----------
+    k : float
+        Wavenumber ``k_i`` of the mode (a root of ``cos k cosh k = -1``, eq. 2.34), > 0.
+
+    Returns
+    -------
+    ek, sigma, a, den : float
+        The constants above, in the order :func:`mode_eval` takes them.
     """
     ek = math.exp(-k)
     sk = math.sin(k)
@@ -108,6 +118,21 @@ def mode_eval(
 
     Three transcendental calls: ``e^{-y}``, ``sin y``, ``cos y`` (``e^{y-k} = e^{-k} / e^{-y}``,
     a ratio of two normal numbers for every k of a 16-mode basis, so nothing overflows).
+    Numba-compiled.
+
+    Parameters
+    ----------
+    k : float
+        Wavenumber of the mode.
+    ek, sigma, a, den : float
+        Its constants from :func:`mode_consts`.
+    x : float
+        Position along the beam, in [0, 1] (units of l); ``y = k x``.
+
+    Returns
+    -------
+    phi, dphi, ddphi : float
+        The mode shape (eq. 2.33) and its first and second derivatives with respect to x.
     """
     y = k * x
     ey = math.exp(-y)
@@ -125,14 +150,44 @@ def mode_eval(
 
 @njit(cache=True)
 def mode_at(k: float, x: float) -> tuple[float, float, float]:
-    """phi, phi', phi'' of the clamped-free mode with wavenumber ``k`` at ``x`` in [0, 1]."""
+    """Evaluate phi, phi', phi'' of the clamped-free mode with wavenumber ``k`` at ``x``.
+
+    Numba-compiled: :func:`mode_consts` followed by :func:`mode_eval`.
+
+    Parameters
+    ----------
+    k : float
+        Wavenumber of the mode (eq. 2.34).
+    x : float
+        Position along the beam, in [0, 1] (units of l).
+
+    Returns
+    -------
+    phi, dphi, ddphi : float
+        The mode shape (eq. 2.33) and its first and second derivatives with respect to x.
+    """
     ek, sigma, a, den = mode_consts(k)
     return mode_eval(k, ek, sigma, a, den, x)
 
 
 @njit(cache=True)
 def mode_table(k: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Array (3, len(x), len(k)): phi, phi', phi'' of every mode at every point."""
+    """Tabulate phi, phi', phi'' of every clamped-free mode at every point.
+
+    Numba-compiled; no range check on ``x`` (:meth:`Basis.eval` does it).
+
+    Parameters
+    ----------
+    k : numpy.ndarray
+        Wavenumbers of the modes, shape ``(n,)``.
+    x : numpy.ndarray
+        Positions along the beam, 1-d, in [0, 1] (units of l).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(3, len(x), len(k))``: values, slopes and curvatures.
+    """
     out = np.empty((3, x.size, k.size))
     for a in range(x.size):
         for i in range(k.size):
@@ -218,10 +273,11 @@ class TabulatedBasis:
     """Any :class:`ModeBasis`, tabulated as piecewise quintic Hermite polynomials in ``x``.
 
     On each of ``pieces`` equal intervals the quintic matches phi, phi' and phi'' of every mode at
-    both ends, so the table is C2 and exact at the nodes; between them the error is
-    ``O(h^6 phi^(6))`` (about 1e-12 relative for 16 clamped-free modes with 2048 pieces). The
-    layout is that of :mod:`beamcart.motion` (one channel per mode), which the compiled kernel
-    evaluates.
+    both ends, so the table is C2 and exact at the nodes. For 16 clamped-free modes and the
+    default 1024 pieces the largest errors, relative to each mode's largest value, are 1.9e-13
+    (values), 1.6e-11 (slopes) and 2.1e-9 (curvatures; limited by rounding in the coefficients,
+    it does not fall with more pieces). The layout is that of :mod:`beamcart.piecewise` (one
+    channel per mode), which the compiled kernel evaluates.
 
     Attributes
     ----------
@@ -258,7 +314,7 @@ class TabulatedBasis:
         return self.stiffness_diagonal.copy()
 
 
-def tabulate(basis: ModeBasis, pieces: int = 2048) -> TabulatedBasis:
+def tabulate(basis: ModeBasis, pieces: int = 1024) -> TabulatedBasis:
     """Tabulate a basis for the compiled kernel (:class:`TabulatedBasis`).
 
     Parameters

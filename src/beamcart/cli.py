@@ -58,7 +58,7 @@ def _load(path: str) -> Any:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import __version__
+    from .version import __version__
 
     cfg = _load(args.config)
     out = OutputDir(args.out, args.force)
@@ -445,7 +445,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  " + "\n  ".join(_EXAMPLES.values()),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    from . import __version__
+    from .version import __version__
 
     parser.add_argument("--version", action="version", version=f"beamcart {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

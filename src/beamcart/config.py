@@ -100,11 +100,13 @@ class RunConfig:
         return ctl
 
     def to_dict(self) -> dict[str, Any]:
-        """The config as sections (TOML form; ``[plant]`` only when set).
+        """Return the config as sections (TOML form; ``[plant]`` only when set).
 
         Returns
         -------
         dict
+            ``{"system", "plant", "motion", "initial", "controller", "solver"}``, each a plain
+            dict; ``"plant"`` is left out when it is empty.
         """
         d = {
             "system": self.system.to_dict(),
@@ -119,7 +121,10 @@ class RunConfig:
         return d
 
     def record(self) -> dict[str, Any]:
-        """The run's canonical inputs (:func:`beamcart.result.run_record`).
+        """Return the run's canonical inputs (:func:`beamcart.result.run_record`).
+
+        The record is that of the simulated plant (:attr:`plant_system`), the bound controller
+        (:attr:`bound_controller`) and the solver with ``t_end`` resolved (:attr:`t_end`).
 
         Returns
         -------
@@ -130,7 +135,7 @@ class RunConfig:
         return run_record(self.plant_system, self.motion, self.initial, ctl, solver)
 
     def digest(self) -> str:
-        """The run's canonical hash: equal to ``Result.config_sha256`` of :meth:`simulate`.
+        """Return the run's canonical hash: equal to ``Result.config_sha256`` of :meth:`simulate`.
 
         Returns
         -------

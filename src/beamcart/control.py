@@ -155,7 +155,22 @@ class Controller(Protocol):
     def schedule(
         self, system: System, motion: Motion, t_end: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(breaks, coeffs)`` of ``(K_p, K_q)(t)`` on ``[0, t_end]``."""
+        """Return the gain schedule ``(breaks, coeffs)`` of ``(K_p, K_q)(t)`` on ``[0, t_end]``.
+
+        Parameters
+        ----------
+        system : System
+            The simulated plant.
+        motion : Motion
+            Cart motion.
+        t_end : float
+            End of the schedule (units of tau).
+
+        Returns
+        -------
+        breaks, coeffs : numpy.ndarray
+            Two-channel piecewise polynomial (:mod:`beamcart.piecewise`).
+        """
         ...
 
     def to_dict(self) -> dict[str, Any]:
@@ -182,15 +197,17 @@ class SampledController(Protocol):
 
 
 def is_sampled(controller: Any) -> bool:
-    """True for a sampled-data controller (:class:`SampledController`).
+    """Tell whether ``controller`` is a sampled-data one (:class:`SampledController`).
 
     Parameters
     ----------
     controller : object
+        Any controller; only the presence of ``update`` and ``dt_c`` attributes is tested.
 
     Returns
     -------
     bool
+        True if it has both, False for a scheduled controller.
     """
     return hasattr(controller, "update") and hasattr(controller, "dt_c")
 
@@ -332,7 +349,7 @@ class InternalResonanceController:
             raise ValueError(f"controller.model must be a beamcart.System, got {self.model!r}")
 
     def design_model(self, plant: System) -> System:
-        """The system the targets are computed for: :attr:`model`, or the plant if None.
+        """Return the system the targets are computed for: :attr:`model`, or the plant if None.
 
         Parameters
         ----------
@@ -346,7 +363,7 @@ class InternalResonanceController:
         return plant if self.model is None else self.model
 
     def targets(self, system: System, motion: Motion, t: np.ndarray) -> TuningCurve:
-        """The tuning curve (target omega_q*, omega_p*) of the design model at times ``t``.
+        """Compute the tuning curve (target omega_q*, omega_p*) of the design model at ``t``.
 
         Parameters
         ----------

@@ -89,7 +89,7 @@ def json_default(o: Any) -> Any:
 
 
 def canonical_json(data: Any) -> str:
-    """The canonical JSON text of ``data``: sorted keys, no spaces, NumPy values as plain ones.
+    """Return the canonical JSON text of ``data``: sorted keys, no spaces, NumPy values plain.
 
     Parameters
     ----------
@@ -192,7 +192,7 @@ def write_json(path: str | Path, data: Any) -> Path:
 
 
 def pid_alive(pid: int) -> bool:
-    """True if a process with this id exists (it may belong to another user).
+    """Tell whether a process with this id exists (it may belong to another user).
 
     Parameters
     ----------
@@ -202,6 +202,8 @@ def pid_alive(pid: int) -> bool:
     Returns
     -------
     bool
+        True if signal 0 can be sent to it or it exists but belongs to another user
+        (``PermissionError``); False if there is no such process.
     """
     try:
         os.kill(pid, 0)
@@ -213,7 +215,7 @@ def pid_alive(pid: int) -> bool:
 
 
 def is_beamcart_folder(path: Path) -> bool:
-    """True if ``path`` is a folder that beamcart wrote (a :data:`MARKERS` file with its version).
+    """Tell whether ``path`` is a folder that beamcart wrote (a :data:`MARKERS` file, versioned).
 
     Parameters
     ----------
@@ -223,6 +225,8 @@ def is_beamcart_folder(path: Path) -> bool:
     Returns
     -------
     bool
+        True if one of its marker files carries a ``beamcart_version`` (or, for a version 0.1
+        ``sweep.json``, a ``sha256``); False otherwise, also for unreadable markers.
     """
     for name in MARKERS:
         f = path / name

@@ -167,7 +167,7 @@ class Tableau:
         }
 
     def loop_arrays(self) -> LoopTableau:
-        """The arrays the compiled loop reads (:class:`LoopTableau`).
+        """Return the arrays the compiled loop reads (:class:`LoopTableau`).
 
         Returns
         -------
@@ -413,7 +413,7 @@ class SciPyRKF45(RungeKutta):
 
 
 def scipy_solver_class(name: str) -> type:
-    """The ``scipy.integrate`` ``OdeSolver`` class of a beamcart method.
+    """Return the ``scipy.integrate`` ``OdeSolver`` class of a beamcart method.
 
     Parameters
     ----------
@@ -424,6 +424,11 @@ def scipy_solver_class(name: str) -> type:
     -------
     type
         ``scipy.integrate.DOP853``, ``scipy.integrate.RK45`` or :class:`SciPyRKF45`.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not one of :data:`METHODS`.
     """
     from scipy.integrate import DOP853 as _D
     from scipy.integrate import RK45 as _R
@@ -806,7 +811,29 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
 
 @njit(cache=True)
 def _error_norm(tab, K, scale, h, n) -> float:
-    """The scaled error norm of one step (SciPy's, for either error kind)."""
+    """Compute the scaled error norm of one step (SciPy's, for either error kind).
+
+    Numba-compiled. ``ERROR_RMS``: RMS of ``h (e1 . K) / scale``; ``ERROR_DOP853``: SciPy's
+    combined 5th/3rd-order estimate of the DOP853 pair.
+
+    Parameters
+    ----------
+    tab : LoopTableau
+        The method (error weights ``e1``, ``e2`` and kind).
+    K : numpy.ndarray
+        Stage derivatives, ``(S, n)``; the first ``n_stages + 1`` rows are read.
+    scale : numpy.ndarray
+        ``atol + rtol max(|y_n|, |y_n+1|)``, ``(n,)``.
+    h : float
+        Step size (units of tau).
+    n : int
+        Length of the state.
+
+    Returns
+    -------
+    float
+        The error norm; the step is accepted when it is below 1.
+    """
     n1 = tab.n_stages + 1
     h_abs = abs(h)
     if tab.error_kind == ERROR_DOP853:

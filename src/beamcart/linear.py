@@ -187,9 +187,17 @@ class Frequencies:
 
     @property
     def sigma(self) -> float:
+        """Frequency gap ``omega2 - omega3`` of the (q, beam-1) pair."""
         return self.omega2 - self.omega3
 
     def to_dict(self) -> dict[str, Any]:
+        """Return a plain-dict form (JSON-able: the arrays become lists).
+
+        Returns
+        -------
+        dict
+            ``omega1``, ``omega2``, ``omega3``, ``sigma``, ``omega``, ``decay`` and ``model``.
+        """
         return {
             "omega1": self.omega1,
             "omega2": self.omega2,
@@ -238,7 +246,7 @@ def _n_mode(
 
 
 def _pick(lam: np.ndarray, share: np.ndarray) -> tuple[int, int, int]:
-    """Indices of the p mode and of the (q, beam-1) pair among the kept roots."""
+    """Return the indices of the p mode and of the (q, beam-1) pair among the kept roots."""
     i1 = int(np.argmax(share[0]))
     pair_content = share[1] + share[2]
     pair_content[i1] = -1.0

@@ -36,7 +36,30 @@ ENVELOPE_TIMES = (50.0, 100.0, 200.0, 300.0, 400.0)
 
 
 def envelope(t: np.ndarray, x: np.ndarray, window: float = 10.0) -> np.ndarray:
-    """Moving maximum of ``|x|`` over a centred window of ``window`` time units."""
+    """Compute the moving maximum of ``|x|`` over a centred window of ``window`` time units.
+
+    The window holds an odd number of samples, ``round(window / dt) | 1`` with ``dt`` the median
+    sample spacing, and is one-sided at the record's ends.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times (units of tau), increasing and about evenly spaced.
+    x : numpy.ndarray
+        Signal at ``t``, same length.
+    window : float
+        Width of the window (units of tau), > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        The envelope, same shape as ``x`` (just ``|x|`` for fewer than 2 samples).
+
+    Raises
+    ------
+    ValueError
+        If ``window`` is not a positive finite number.
+    """
     t = np.asarray(t, dtype=float)
     window = check_real("window", window, lo=0.0, lo_open=True)
     if t.size < 2:

@@ -194,7 +194,28 @@ def _cholesky_solve(a: np.ndarray, b: np.ndarray) -> int:
 def frame(t, y, data, work):
     """Fill modes at s(t) (``work.ph``), motion (``work.ev``) and gains (``work.gv``) at ``t``.
 
-    Returns the scalars ``(s', s'', th, vt, a1, c2)`` (module docstring).
+    Numba-compiled; the common first step of :func:`accel`, :func:`energy_parts_into` and
+    :func:`power_parts`. The modes come from the closed form (:func:`beamcart.basis.mode_eval`)
+    when ``par[P_ANALYTIC]`` is set, from the tabulated basis otherwise.
+
+    Parameters
+    ----------
+    t : float
+        Time (units of tau).
+    y : numpy.ndarray
+        State ``(p, q, alpha_1..alpha_n, p', q', alpha_1'..alpha_n')``, shape ``(2 (n + 2),)``.
+    data : KernelData
+        Arrays of the compiled model.
+    work : Workspace
+        Scratch arrays; ``ph`` (phi, phi', phi'' at s(t)), ``ev`` (s, s', s'') and ``gv``
+        (gains and their derivatives) are overwritten.
+
+    Returns
+    -------
+    sd, sdd, th, vt, a1, c2 : float
+        Cart speed s' and acceleration s'' (units of l / tau and l / tau^2), slope under the
+        cart ``th = phi'(s).alpha``, ``vt = phi(s).alpha'``, ``a1 = phi'(s).alpha'`` and
+        ``c2 = phi''(s).alpha`` (module docstring).
     """
     par = data.par
     ph = work.ph
@@ -227,7 +248,28 @@ def frame(t, y, data, work):
 
 @njit(cache=True)
 def accel(t, y, data, work) -> int:
-    """Accelerations ``x''`` into ``work.f``; returns a status code (0 = ok)."""
+    """Compute the accelerations ``x'' = (p'', q'', alpha'')`` into ``work.f`` (eqs. 3.7-3.9).
+
+    Numba-compiled. Assembles the symmetric mass matrix ``M`` (lower triangle, in ``work.M``)
+    and the forces ``f`` (module docstring) and solves ``M x'' = f`` by Cholesky in place.
+
+    Parameters
+    ----------
+    t : float
+        Time (units of tau).
+    y : numpy.ndarray
+        State ``(p, q, alpha, p', q', alpha')``, shape ``(2 (n + 2),)``.
+    data : KernelData
+        Arrays of the compiled model.
+    work : Workspace
+        Scratch arrays; ``work.f`` receives ``x''`` and ``work.M`` its Cholesky factor.
+
+    Returns
+    -------
+    int
+        Status: 0 (``STATUS_OK``), or 1 (``STATUS_SINGULAR``) if ``M`` is not positive definite
+        at this state, in which case ``work.f`` is not a valid result.
+    """
     par = data.par
     M = work.M
     f = work.f
@@ -267,7 +309,28 @@ def accel(t, y, data, work) -> int:
 
 @njit(cache=True)
 def rhs_into(t, y, dy, data, work) -> int:
-    """First-order right-hand side ``dy = (x', x'')``; returns the status of the solve."""
+    """Evaluate the first-order right-hand side ``dy = (x', x'')`` in place.
+
+    Numba-compiled; ``x'`` is copied from ``y`` and ``x''`` comes from :func:`accel`.
+
+    Parameters
+    ----------
+    t : float
+        Time (units of tau).
+    y : numpy.ndarray
+        State ``(p, q, alpha, p', q', alpha')``, shape ``(2 (n + 2),)``.
+    dy : numpy.ndarray
+        Output, same shape as ``y``: ``dy/dt``.
+    data : KernelData
+        Arrays of the compiled model.
+    work : Workspace
+        Scratch arrays.
+
+    Returns
+    -------
+    int
+        Status of the mass-matrix solve: 0 ok, 1 if ``M`` is not positive definite.
+    """
     nx = data.stiff.size + 2
     status = accel(t, y, data, work)
     for i in range(nx):
@@ -278,7 +341,25 @@ def rhs_into(t, y, dy, data, work) -> int:
 
 @njit(cache=True)
 def energy_parts_into(t, y, data, work, out) -> None:
-    """Energy split ``out = (beam, p, q, coupling)``; their sum is E (module docstring)."""
+    """Split the mechanical energy into ``out = (beam, p, q, coupling)``; their sum is E.
+
+    Numba-compiled. The terms are those of E in the module docstring (passive springs
+    ``omega_p``, ``omega_q`` only; the gains are not included), in units of ``E I / l``.
+
+    Parameters
+    ----------
+    t : float
+        Time (units of tau).
+    y : numpy.ndarray
+        State ``(p, q, alpha, p', q', alpha')``, shape ``(2 (n + 2),)``.
+    data : KernelData
+        Arrays of the compiled model.
+    work : Workspace
+        Scratch arrays (overwritten by :func:`frame`).
+    out : numpy.ndarray
+        Output, shape ``(4,)`` at least: beam (kinetic + strain), p-mass, q-mass and coupling
+        energies.
+    """
     par = data.par
     n = data.stiff.size
     m = par[P_M]
@@ -299,7 +380,24 @@ def energy_parts_into(t, y, data, work, out) -> None:
 
 @njit(cache=True)
 def power_parts(t, y, data, work, out) -> None:
-    """Power into E: ``out = (P_drive, P_control)`` (module docstring)."""
+    """Compute the power into E, ``out = (P_drive, P_control)`` (module docstring).
+
+    Numba-compiled. ``P_drive`` is supplied by the drive that keeps the cart on its profile,
+    ``P_control`` by the feedback gains; ``dE/dt = P_drive + P_control``.
+
+    Parameters
+    ----------
+    t : float
+        Time (units of tau).
+    y : numpy.ndarray
+        State ``(p, q, alpha, p', q', alpha')``, shape ``(2 (n + 2),)``.
+    data : KernelData
+        Arrays of the compiled model.
+    work : Workspace
+        Scratch arrays (overwritten by :func:`frame`).
+    out : numpy.ndarray
+        Output, shape ``(2,)`` at least.
+    """
     par = data.par
     gv = work.gv
     n = data.stiff.size
@@ -350,7 +448,7 @@ def _diagnostics(ts, ys, data, work):
 def gain_pieces(
     schedule: tuple[np.ndarray, np.ndarray] | None, kdp: float, kdq: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's four-channel gain schedule from a two-channel one plus constant damping.
+    """Build the kernel's four-channel gain schedule from a two-channel one and constant damping.
 
     Parameters
     ----------
@@ -362,7 +460,13 @@ def gain_pieces(
     Returns
     -------
     breaks, coeffs : numpy.ndarray
-        Channels :data:`GAIN_CHANNELS`.
+        Channels :data:`GAIN_CHANNELS`; the velocity gains enter as constant terms on every
+        piece.
+
+    Raises
+    ------
+    ValueError
+        If ``coeffs`` is not of shape ``(pieces, order, 2)`` with ``len(breaks) = pieces + 1``.
     """
     if schedule is None:
         gb, gc2 = np.array([0.0, 1.0]), np.zeros((1, 1, 2))
@@ -455,7 +559,7 @@ class Kernel:
         return self.rhs(t, y)[self.n_modes + 2 :]
 
     def mass_matrix(self, t: float, y: np.ndarray) -> np.ndarray:
-        """The full symmetric ``M(x, t)`` (for checks and the linear analysis).
+        """Return the full symmetric ``M(x, t)`` (for checks and the linear analysis).
 
         Parameters
         ----------
@@ -534,6 +638,10 @@ def make_kernel(
     """
     if basis is None:
         basis = cantilever(system.n_modes)
+    if not isinstance(basis, ModeBasis):
+        raise ValueError(
+            f"basis must supply n, eval(x, derivative) and stiffness(); got {type(basis).__name__}"
+        )
     if int(basis.n) != system.n_modes:
         raise ValueError(f"the basis has {basis.n} modes but system.n_modes = {system.n_modes}")
     n = system.n_modes

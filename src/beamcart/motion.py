@@ -4,7 +4,8 @@ Every profile is stored as a piecewise polynomial (breakpoints + ascending-power
 that one compiled routine, :func:`beamcart.piecewise.pp_eval`, evaluates s, s' and s'' inside the
 right-hand side whatever the profile. The same representation carries the controller's gain
 schedules. Outside its breakpoints a piecewise polynomial is *held*: the value at the nearest end,
-with zero derivatives (the cart rests there). """
+with zero derivatives (the cart rests there).
+"""
 
 from __future__ import annotations
 
@@ -111,7 +112,15 @@ class Motion:
         return self(t)[2]
 
     def ends_at_rest(self) -> bool:
-        """True if s' and s'' vanish at ``t_end`` (holding beyond it is then exact)."""
+        """Tell whether the cart is at rest at ``t_end``, so that holding beyond it is exact.
+
+        Only the speed is tested: ``|s'(t_end)| < 1e-12`` (s'' of the last piece need not vanish,
+        e.g. the deceleration of :class:`Trapezoid`).
+
+        Returns
+        -------
+        bool
+        """
         _, v, _ = self(self.t_end)
         return abs(v) < 1e-12
 
@@ -216,6 +225,7 @@ class Stationary(Motion):
 
     @property
     def t_end(self) -> float:
+        """Time after which the profile is held: 0, the cart rests from the start."""
         return 0.0
 
 
@@ -269,6 +279,28 @@ def from_callable(
     """Sample a user function ``s = fun(t)`` on ``[0, t_end]`` and spline it (:class:`Tabulated`).
 
     ``num`` samples are taken; the spline's derivatives supply s' and s''.
+
+    Parameters
+    ----------
+    fun : callable
+        Cart position (units of l) as a function of time (units of tau). It is called once with
+        the array of sample times; if the result does not have their shape, once per sample.
+    t_end : float
+        End of the profile, > 0.
+    num : int
+        Number of equally spaced samples on ``[0, t_end]``, >= 4.
+    bc : {"clamped", "not-a-knot", "natural"}
+        Spline end conditions (:class:`Tabulated`).
+
+    Returns
+    -------
+    Tabulated
+
+    Raises
+    ------
+    ValueError
+        If ``t_end`` or ``num`` is out of range, ``fun`` returns non-finite positions, or the
+        samples fail the checks of :class:`Tabulated` (e.g. s outside [0, 1]).
     """
     t_end = check_real("t_end", t_end, lo=0.0, lo_open=True)
     if isinstance(num, bool) or not isinstance(num, int) or num < 4:
@@ -299,6 +331,11 @@ def motion_from_dict(d: dict[str, Any]) -> Motion:
     Returns
     -------
     Motion
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is not one of :data:`MOTIONS` or the profile's own checks fail.
     """
     d = dict(d)
     kind = d.pop("kind", "trapezoid")

@@ -227,14 +227,40 @@ class Physical:
             check_real(name, getattr(self, name))
 
     def scales(self) -> Scales:
-        """The reference length, time and mass of eq. (2.1)."""
+        """Return the reference length, time and mass of eq. (2.1).
+
+        Returns
+        -------
+        Scales
+            ``l`` [m], ``tau = sqrt(rho A l^4 / (E I_z))`` [s] and ``rho A l`` [kg].
+        """
         l = self.length
         rho_a = self.density * self.area
         tau = math.sqrt(rho_a * l**4 / (self.modulus * self.inertia))
         return Scales(length=l, time=tau, mass=rho_a * l)
 
     def to_system(self, *, n_modes: int = 4, formulation: str = "lagrangian") -> System:
-        """The nondimensional :class:`System` (eq. 2.1)."""
+        """Convert to the nondimensional :class:`System` (eq. 2.1).
+
+        ``m = mass / (rho A l)``, ``omega_{p,q} = sqrt(k_{p,q} / mass) tau`` and
+        ``p_e, q_e`` divided by ``l``; ``stiffness_scale`` is left at 1.
+
+        Parameters
+        ----------
+        n_modes : int
+            Number of Galerkin modes, 1..16.
+        formulation : {"lagrangian", "thesis"}
+            Equations of motion (:attr:`System.formulation`).
+
+        Returns
+        -------
+        System
+
+        Raises
+        ------
+        ValueError
+            If the resulting values are outside the ranges :class:`System` accepts.
+        """
         sc = self.scales()
         # omega^2 = k rho A l^4 / (m E I) = k tau^2 / m
         return System(
@@ -272,7 +298,7 @@ class Initial:
             )
 
     def state(self, system: System, tip_value: float = 2.0) -> np.ndarray:
-        """The first-order initial state ``(p, q, alpha, p', q', alpha')``.
+        """Return the first-order initial state ``(p, q, alpha, p', q', alpha')``.
 
         Parameters
         ----------

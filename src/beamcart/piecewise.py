@@ -24,6 +24,19 @@ def pp_eval(breaks: np.ndarray, coeffs: np.ndarray, t: float, out: np.ndarray) -
 
     ``coeffs[k, j, c]`` multiplies ``(t - breaks[k])**j`` on piece ``k`` for channel ``c``.
     ``out[0, c]``, ``out[1, c]``, ``out[2, c]`` receive value, first and second derivative.
+    Outside ``[breaks[0], breaks[-1]]`` the polynomial is held (value at the nearest end, zero
+    derivatives). Numba-compiled; the shapes are not checked.
+
+    Parameters
+    ----------
+    breaks : numpy.ndarray
+        Increasing breakpoints, shape ``(pieces + 1,)``.
+    coeffs : numpy.ndarray
+        Coefficients in ascending powers, shape ``(pieces, order, channels)``.
+    t : float
+        Evaluation point (a time for s(t) and gain schedules, a position for a tabulated basis).
+    out : numpy.ndarray
+        Output, shape ``(3, channels)`` at least; overwritten.
     """
     npieces, order, nch = coeffs.shape
     hold = False
@@ -57,7 +70,24 @@ def pp_eval(breaks: np.ndarray, coeffs: np.ndarray, t: float, out: np.ndarray) -
 
 @njit(cache=True)
 def pp_table(breaks: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Array (3, len(t), channels) of values and derivatives at many times."""
+    """Evaluate a piecewise polynomial and its first two derivatives at many points.
+
+    Numba-compiled; :func:`pp_eval` at each point (held outside the breakpoints).
+
+    Parameters
+    ----------
+    breaks : numpy.ndarray
+        Increasing breakpoints, shape ``(pieces + 1,)``.
+    coeffs : numpy.ndarray
+        Coefficients in ascending powers, shape ``(pieces, order, channels)``.
+    t : numpy.ndarray
+        Evaluation points, 1-d.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape ``(3, len(t), channels)``: values, first and second derivatives.
+    """
     out = np.empty((3, t.size, coeffs.shape[2]))
     tmp = np.empty((3, coeffs.shape[2]))
     for a in range(t.size):

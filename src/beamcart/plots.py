@@ -183,7 +183,20 @@ def spectrogram_plot(
 
 
 def greyscale_plot(dynamic_range: float = 8.0, ax: Any = None) -> Figure:
-    """The grey level used by the spectrograms (thesis Fig. 4.6): dark = high power."""
+    """Plot the grey scale used by the spectrograms (thesis Fig. 4.6): dark = high power.
+
+    Parameters
+    ----------
+    dynamic_range : float
+        Decades of power shown, from ``10^-dynamic_range`` to 1 of the maximum.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; default a new 6 x 1.4 inch figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure holding the colour bar, abscissa ``log10(power / max power)``.
+    """
     import matplotlib.pyplot as plt
 
     if ax is None:

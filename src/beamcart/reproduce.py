@@ -65,6 +65,22 @@ class Case:
     formulation: str = "lagrangian"
 
     def config(self, solver: SolverOptions) -> RunConfig:
+        """Build the run config of this case.
+
+        The system is that of Chapter 4 (``m = 1``, 4 modes, this case's formulation) with the
+        detuned passive springs :data:`DETUNED`, the default :class:`Trapezoid` traverse and this
+        case's initial values. A tuned case gets an :class:`InternalResonanceController`, the
+        others :class:`ConstantGains`, both with this case's velocity gains.
+
+        Parameters
+        ----------
+        solver : SolverOptions
+            Solver settings of the reproduction mode.
+
+        Returns
+        -------
+        RunConfig
+        """
         ctl: Any = (
             InternalResonanceController(self.kdp, self.kdq)
             if self.tuned
@@ -155,6 +171,19 @@ class Settings:
 
     @classmethod
     def for_mode(cls, quick: bool) -> Settings:
+        """Return the settings of the quick or the full reproduction.
+
+        Parameters
+        ----------
+        quick : bool
+            True: ``rtol = 1e-8``, ``sample_dt = 0.01`` and an 8192-point FFT; False: tighter
+            tolerances (``rtol = 1e-10``), ``sample_dt = 0.005`` and the thesis's FFT step and
+            length (:data:`beamcart.spectral.THESIS_DT`, :data:`beamcart.spectral.THESIS_NFFT`).
+
+        Returns
+        -------
+        Settings
+        """
         if quick:
             return cls(
                 rtol=1e-8, atol=1e-11, sample_dt=0.01, fft_dt=0.01, nfft=8192, spec_nperseg=2048
@@ -208,7 +237,7 @@ def _case_caption(case: Case, kind: str) -> str:
 def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
     import matplotlib.pyplot as plt
 
-    from . import __version__
+    from .version import __version__
 
     fig.savefig(
         out / f"{name}.png",
@@ -461,7 +490,7 @@ def reproduce(
         written,
     )
     captions["extra_set2_detuned"] = _case_caption(CASES[5], "response")
-    from . import __version__
+    from .version import __version__
 
     summary: dict[str, Any] = {
         "beamcart_version": __version__,

@@ -51,7 +51,7 @@ def run_record(
     controller: dict[str, Any],
     solver: SolverOptions,
 ) -> dict[str, Any]:
-    """The canonical inputs of one run (what its hash covers).
+    """Return the canonical inputs of one run (what its hash covers).
 
     Parameters
     ----------
@@ -69,6 +69,7 @@ def run_record(
     Returns
     -------
     dict
+        ``{"system", "motion", "initial", "controller", "solver"}``, each in config form.
     """
     return {
         "system": system.to_dict(),
@@ -192,6 +193,7 @@ class Result:
     # -- named signals -------------------------------------------------------------------
     @property
     def n_modes(self) -> int:
+        """Number of Galerkin modes of the simulated system."""
         return self.system.n_modes
 
     @property

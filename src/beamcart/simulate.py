@@ -72,15 +72,18 @@ def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
 
 
 def default_t_end(motion: Motion) -> float:
-    """The final time when none is given: the end of the profile (100 for a cart at rest).
+    """Return the final time used when none is given: the end of the profile.
 
     Parameters
     ----------
     motion : Motion
+        Cart motion.
 
     Returns
     -------
     float
+        ``motion.t_end`` (units of tau), or 100 if it is not positive (a cart at rest,
+        :class:`~beamcart.motion.Stationary`).
     """
     return motion.t_end if motion.t_end > 0 else 100.0
 
@@ -375,12 +378,23 @@ def _run_scipy(
     t_out = run.t_out
     run.rejected = None  # SciPy does not report rejections
     first: float | None = None
+    singular_at: list[float] = []
+
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        # a trial stage with an indefinite mass matrix is a failed stage: SciPy shrinks the
+        # step (NaN error); only if it cannot go on is the run stopped (with this reason)
+        try:
+            return run.kernel.rhs(t, y)
+        except FloatingPointError:
+            singular_at.append(t)
+            return np.full(y.shape, np.nan)
+
     try:
         for tb in ends:
             if not before_segment():
                 return
             solver = cls(
-                run.kernel.rhs,
+                rhs,
                 run.t,
                 run.y.copy(),
                 float(tb),
@@ -391,9 +405,14 @@ def _run_scipy(
             )
             try:
                 while solver.status == "running":
+                    singular_at.clear()
                     why = solver.step()
                     if solver.status == "failed":
-                        run.message = _collapsed(solver.t, solver.step_size or 0.0, why or "")
+                        run.message = (
+                            _SINGULAR.format(t=solver.t)
+                            if singular_at
+                            else _collapsed(solver.t, solver.step_size or 0.0, why or "")
+                        )
                         break
                     run.steps += 1
                     if not np.all(np.isfinite(solver.y)):
@@ -435,7 +454,7 @@ def _run_scipy(
 
 
 def _gain_history(run: _Run, t_end: float) -> tuple[np.ndarray, np.ndarray]:
-    """The held gains of a sampled run as a piecewise-constant schedule (four channels)."""
+    """Return the held gains of a sampled run as a piecewise-constant schedule (four channels)."""
     times = [u[0] for u in run.updates]
     values = np.array([u[1] for u in run.updates]).reshape(-1, len(GAIN_CHANNELS))
     breaks = np.array([*times, max(t_end, times[-1] + 1.0)])

@@ -96,7 +96,18 @@ class Spectrum:
         return 2.0 * math.pi / (self.nperseg * self.dt)
 
     def band(self, lo: float, hi: float) -> Spectrum:
-        """The part of the spectrum with ``lo <= omega <= hi`` (zoomed band)."""
+        """Return the part of the spectrum with ``lo <= omega <= hi`` (zoomed band).
+
+        Parameters
+        ----------
+        lo, hi : float
+            Band edges (rad per unit time), both included.
+
+        Returns
+        -------
+        Spectrum
+            Same scaling and Welch parameters, only the bins inside the band.
+        """
         k = (self.omega >= lo) & (self.omega <= hi)
         return Spectrum(
             self.omega[k],
@@ -165,6 +176,17 @@ class Spectrogram:
     noverlap: int
 
     def band(self, lo: float, hi: float) -> Spectrogram:
+        """Return the frequency rows with ``lo <= omega <= hi`` (zoomed band), all times.
+
+        Parameters
+        ----------
+        lo, hi : float
+            Band edges (rad per unit time), both included.
+
+        Returns
+        -------
+        Spectrogram
+        """
         k = (self.omega >= lo) & (self.omega <= hi)
         return Spectrogram(
             self.t, self.omega[k], self.power[k], self.dt, self.nperseg, self.noverlap
@@ -202,11 +224,36 @@ def label_peaks(
     count: int = 12,
     tol: float | None = None,
 ) -> list[dict[str, Any]]:
-    """The ``count`` most prominent peaks, each labelled by the nearest multiple of Omega_3.
+    """Find the ``count`` most prominent peaks, each labelled by the nearest multiple of Omega_3.
 
-    Returns dicts ``omega``, ``power``, ``multiple`` (nearest integer k of k Omega_3),
-    ``offset`` (omega - k Omega_3), ``parity`` ("even"/"odd"), and ``beam`` (index of a beam
-    frequency within ``tol``, default 3 bins, else None).
+    Peaks are those of ``log10(power)`` with a prominence of at least 0.5 (half a decade).
+
+    Parameters
+    ----------
+    spec : Spectrum
+        The spectrum searched.
+    omega3 : float
+        Omega_3 (rad per unit time), > 0.
+    beam : numpy.ndarray, optional
+        Beam frequencies to match peaks against (rad per unit time).
+    count : int
+        Largest number of peaks returned.
+    tol : float, optional
+        Largest distance from a peak to a matched beam frequency; default 3 bins
+        (``3 * spec.resolution``).
+
+    Returns
+    -------
+    list of dict
+        One per peak, in ascending frequency: ``omega``, ``power``, ``multiple`` (nearest
+        integer k >= 1 of k Omega_3), ``offset`` (omega - k Omega_3), ``parity``
+        ("even"/"odd") and ``beam`` (1-based index of the nearest beam frequency if it is
+        within ``tol``, else None).
+
+    Raises
+    ------
+    ValueError
+        If ``omega3`` is not a positive finite number.
     """
     omega3 = check_real("omega3", omega3, lo=0.0, lo_open=True)
     tol = 3 * spec.resolution if tol is None else tol
