@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 export NUMBA_CACHE_DIR := $(CURDIR)/.cache/numba
 export MPLBACKEND := Agg
 
-.PHONY: install demo test test-all lint bench clean browser
+.PHONY: install demo test test-all lint lint-check bench clean browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,13 +31,18 @@ ifeq ($(CHROMIUM),)
 	else echo "note: chromium not installed (not root); the browser test will skip"; fi
 endif
 
-test: $(STAMP) browser
+lint-check: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks examples
 	$(PY) -m ruff format --check src tests benchmarks examples
 	$(PY) -m mypy
-	$(PY) -m pytest -m "not slow" -q
 
-test-all: $(STAMP)
+# the everyday suite: lint, then every test but the system tests (processes, clusters, the whole
+# reproduction, the browser) and the slow many-mode cases
+test: lint-check
+	$(PY) -m pytest -m "not slow and not system" -q
+
+# everything, as CI runs it (~6 min on 2 cores)
+test-all: lint-check browser
 	$(PY) -m pytest -q
 
 lint: $(STAMP)

@@ -43,6 +43,7 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=400.0)
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--atol", type=float, default=1e-11)
+    ap.add_argument("--dt-c", type=float, default=0.1, help="sampled controller period")
     args = ap.parse_args(argv)
 
     system = bc.System(m=1.0, omega_p=24.0, omega_q=20.0)
@@ -93,7 +94,7 @@ def main(argv=None) -> int:
 
     sol_a, rows["a_scipy_rk45_numpy"] = run_scipy(npm, "RK45")
     _, rows["b_scipy_dop853_compiled_rhs"] = run_scipy(kern.rhs, "DOP853")
-    from beamcart import tuning
+    from beamcart import control
 
     def run_fast():
         res, cpu, wall = _cpu(
@@ -103,40 +104,69 @@ def main(argv=None) -> int:
         )
         st = res.stats
         row = dict(
-            steps=st["steps"],
-            nfev=st["rhs_evals"],
+            steps=st.steps,
+            nfev=st.rhs_evals,
             cpu=cpu,
             wall=wall,
-            setup_s=st["setup_time"],
-            integrate_s=st["wall_time"],
-            diagnostics_s=st["diagnostics_time"],
+            setup_s=st.setup_time,
+            integrate_s=st.wall_time,
+            diagnostics_s=st.diagnostics_time,
         )
         return res, row
 
-    tuning._TARGET_CACHE.clear()  # (c) pays for its own gain schedule, as a single run would
+    control.clear_target_cache()  # (c) pays for its own gain schedule, as a single run would
     res_c, rows["c_fast"] = run_fast()
     # the same again: the gain schedule's tuning targets now come from the cache
     _, rows["c_fast_cached_schedule"] = run_fast()
     # compiled RHS alone, no integrator: cost per call in a tight compiled loop
-    from beamcart.model import rhs_into
+    from beamcart.model import rhs_arrays
 
     y = y0.copy()
     dy = np.empty_like(y)
-    w = (kern.work_M, kern.work_f, kern.work_ph, kern.work_ev, kern.work_gv)
     reps = 200_000
     import numba
 
     @numba.njit(cache=False)
-    def loop(reps, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv):
+    def loop(reps, y, dy, data, work):
+        # as the compiled integrator calls it: the bundles unpacked once, arrays passed
+        par, stiff, k, bb, bc, _tip, mb, mc, gb, gc = data
+        M, fw, ph, ev, gv = work
         acc = 0.0
         for i in range(reps):
-            rhs_into(0.37 + 1e-6 * i, y, dy, par, k, mb, mc, gb, gc, wM, wf, wph, wev, wgv)
+            t = 0.37 + 1e-6 * i
+            rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv)
             acc += dy[5]
         return acc
 
-    loop(10, y, dy, *kern.args(), *w)
-    _, cpu_rhs, _ = _cpu(lambda: loop(reps, y, dy, *kern.args(), *w))
+    loop(10, y, dy, kern.data, kern.work)
+    _, cpu_rhs, _ = _cpu(lambda: loop(reps, y, dy, kern.data, kern.work))
     rhs_us = cpu_rhs / reps * 1e6
+
+    # zero-order hold: the same constant gains as a schedule and as a sampled-data controller
+    # called every dt_c; the difference per sample is the cost of the sampled path
+    const = bc.ConstantGains(kdp=0.3, kdq=0.3)
+
+    class Hold:
+        dt_c = args.dt_c
+
+        def update(self, m):
+            return bc.Gains(kdp=0.3, kdq=0.3)
+
+        def to_dict(self):
+            return {"kind": "hold"}
+
+    def run_zoh(c):
+        res, cpu, wall = _cpu(
+            lambda: bc.simulate(system, motion, initial, t_end, c, rtol=rtol, atol=atol)
+        )
+        st = res.stats
+        return dict(steps=st.steps, nfev=st.rhs_evals, cpu=cpu, wall=wall,
+                    integrate_s=st.wall_time, samples=st.controller_updates)  # fmt: skip
+
+    rows["d_constant_scheduled"] = run_zoh(const)
+    rows["d_constant_sampled"] = run_zoh(Hold())
+    zs = rows["d_constant_sampled"]
+    zoh_us = (zs["integrate_s"] - rows["d_constant_scheduled"]["integrate_s"]) / zs["samples"] * 1e6
 
     base = rows["a_scipy_rk45_numpy"]["cpu"]
     for r in rows.values():
@@ -162,6 +192,9 @@ def main(argv=None) -> int:
         / rhs_us,
         "fast_integration_speedup_vs_a": base / rows["c_fast"]["integrate_s"],
         "first_call_wall_s": compile_wall,
+        "zoh_dt_c": args.dt_c,
+        "zoh_samples": zs["samples"],
+        "zoh_cost_per_sample_us": zoh_us,
         "max_tip_deviation_c_vs_a": dev,
         "max_tip": float(np.max(np.abs(res_c.tip))),
     }
@@ -186,6 +219,11 @@ def main(argv=None) -> int:
     print(
         f"compiled RHS alone: {rhs_us:.3f} us/call; fast loop costs "
         f"{out['fast_integrator_overhead']:.2f}x that per RHS evaluation"
+    )
+    print(
+        f"zero-order hold, dt_c = {args.dt_c:g}: {zs['samples']} samples, "
+        f"{zoh_us:.1f} us per sample over the scheduled run ({zs['steps']} vs "
+        f"{rows['d_constant_scheduled']['steps']} steps)"
     )
     print(f"first call (compile or cache load): {compile_wall:.2f} s wall")
     print(f"max |tip(c) - tip(a)| = {dev:.3e} (max |tip| = {out['max_tip']:.3f})")

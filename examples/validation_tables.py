@@ -12,12 +12,12 @@ import numpy as np
 
 import beamcart as bc
 from beamcart.linear import frequencies
+from beamcart.metrics import envelope_at, settling_time
 from beamcart.references import (
     exact_point_mass_frequencies,
     exact_tip_spring_mass_frequencies,
     galerkin_point_mass_frequencies,
 )
-from beamcart.metrics import envelope_at, settling_time
 from beamcart.tuning import tune
 
 

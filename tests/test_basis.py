@@ -173,5 +173,5 @@ def test_basis_with_wrong_interface_or_size_is_refused():
 
     with pytest.raises(ValueError, match="basis must supply"):
         bc.simulate(bc.System(), bc.Stationary(0.5), t_end=1.0, basis=object())
-    with pytest.raises(ValueError, match="3 modes but system.n_modes = 4"):
+    with pytest.raises(ValueError, match=r"3 modes but system\.n_modes = 4"):
         bc.simulate(bc.System(), bc.Stationary(0.5), t_end=1.0, basis=FlippedCantilever(3))

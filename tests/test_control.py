@@ -88,8 +88,8 @@ def test_sampled_controller_sees_the_measured_signals():
     for m in seen:
         i = int(np.argmin(np.abs(r.t - m.t)))
         assert r.t[i] == m.t
-        assert_allclose([m.p, m.q, m.tip, m.s, m.sdot], [r.p[i], r.q[i], r.tip[i], r.s[i], r.sdot[i]],
-                        rtol=1e-9, atol=1e-13)  # fmt: skip
+        got = [m.p, m.q, m.tip, m.s, m.sdot]
+        assert_allclose(got, [r.p[i], r.q[i], r.tip[i], r.s[i], r.sdot[i]], rtol=1e-9, atol=1e-13)
         assert_allclose(m.under_cart, r.under_cart[i], rtol=1e-9, atol=1e-13)
 
 

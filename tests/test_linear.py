@@ -6,13 +6,13 @@ from numpy.testing import assert_allclose
 
 import beamcart as bc
 from beamcart.linear import frequencies, linear_matrices
+from beamcart.model import make_kernel
+from beamcart.motion import Tabulated
 from beamcart.references import (
     exact_point_mass_frequencies,
     exact_tip_spring_mass_frequencies,
     galerkin_point_mass_frequencies,
 )
-from beamcart.model import make_kernel
-from beamcart.motion import Tabulated
 
 
 @pytest.mark.parametrize("formulation", ["thesis", "lagrangian"])

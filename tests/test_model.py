@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from beamcart import ConstantGains, Stationary, System, Trapezoid
 from beamcart.basis import cantilever
-from beamcart.model import power_parts, make_kernel
+from beamcart.model import make_kernel, power_parts
 from beamcart.motion import Tabulated
 
 

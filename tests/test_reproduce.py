@@ -20,6 +20,7 @@ def repro(tmp_path_factory):
     return out
 
 
+@pytest.mark.system
 def test_every_thesis_figure_written(repro):
     names = {p.stem for p in repro.glob("*.png")}
     assert set(EXPECTED) <= names
@@ -28,6 +29,7 @@ def test_every_thesis_figure_written(repro):
     assert all(summary["captions"].get(f) for f in summary["figures"])
 
 
+@pytest.mark.system
 def test_summary_measures_the_claims(repro):
     s = json.loads((repro / "summary.json").read_text())
     for name in ("set1", "set2", "set3", "set4", "nonresonant", "set2_detuned"):
@@ -48,6 +50,7 @@ def test_summary_measures_the_claims(repro):
     assert s["chapter3"]["fig3_4_sigma_increases_with_m"]
 
 
+@pytest.mark.system
 def test_report_is_self_contained(repro):
     html = (repro / "report.html").read_text()
     assert html.count("<figure") == len(json.loads((repro / "summary.json").read_text())["figures"])
@@ -62,6 +65,7 @@ def _chromium():
     return None
 
 
+@pytest.mark.system
 @pytest.mark.browser
 def test_report_renders_every_figure_in_headless_chromium(repro):
     exe = _chromium()

@@ -46,6 +46,7 @@ def _check_complete_or_absent(out: Path) -> str:
     return "complete"
 
 
+@pytest.mark.system
 def test_kill_9_at_any_moment_leaves_no_corrupt_output(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(LONG.format(t_end=300.0))
@@ -64,6 +65,7 @@ def test_kill_9_at_any_moment_leaves_no_corrupt_output(tmp_path):
     assert not list(tmp_path.glob(".out_0.3.tmp-*"))
 
 
+@pytest.mark.system
 def test_ctrl_c_leaves_a_valid_partial_result(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(LONG.format(t_end=20000.0))  # far longer than we wait

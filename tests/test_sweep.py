@@ -64,6 +64,7 @@ def test_grid_and_serial_run(tmp_path):
     assert again["ran"] == 0 and again["skipped"] == 8
 
 
+@pytest.mark.system
 def test_process_and_dask_executors_match_serial(tmp_path):
     sw = load_sweep(_spec(tmp_path))
     run_sweep(sw, tmp_path / "serial", executor="serial")
@@ -74,6 +75,7 @@ def test_process_and_dask_executors_match_serial(tmp_path):
         xr.testing.assert_identical(_table(tmp_path / d), ref)
 
 
+@pytest.mark.system
 def test_resume_after_kill_gives_identical_table(tmp_path):
     # 32 runs of a longer traverse so the sweep is still running when we kill it
     spec = _spec(tmp_path, t_end=60.0, kdp="[0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]")

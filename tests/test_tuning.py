@@ -8,9 +8,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
+from beamcart.control import InternalResonanceController
 from beamcart.linear import frequencies
 from beamcart.piecewise import pp_table
-from beamcart.control import InternalResonanceController
 from beamcart.tuning import (
     sweep_acceleration,
     sweep_mass,
@@ -35,7 +35,12 @@ def test_one_mode_optimum_at_rest_is_the_closed_form(m, s):
     assert abs(t.omega_q - wq) < 1e-8  # located to 1e-8 in omega_q (measured ~1e-15)
     assert_allclose(t.sigma, smin, rtol=1e-10)
     assert t.sigma > 0  # veering: no exact 1:1 resonance once m phi_1(s)^2 > 0
-    assert_allclose(t.omega_p, 2 * t.omega3)
+    # independent check: the tuned springs in the one-mode state-space model (an eigenvalue
+    # problem, not the quartic the tuning solved) give Omega_1 = 2 Omega_3 and the same sigma
+    tuned = bc.System(m=m, omega_p=t.omega_p, omega_q=t.omega_q, n_modes=1)
+    f = frequencies(tuned, s, model="n_mode")
+    assert_allclose(f.omega1, 2 * f.omega3, rtol=1e-10)
+    assert_allclose(f.sigma, t.sigma, rtol=1e-9)
 
 
 def test_sigma_is_minimal_and_positive_while_moving():

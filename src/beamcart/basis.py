@@ -69,6 +69,21 @@ def cantilever_roots(n: int) -> np.ndarray:
 
     Solved as ``cos k + 1/cosh k = 0`` (same roots, no overflow), bracketed in
     ``((i - 1) pi, i pi)`` for root ``i`` and refined by Brent's method to machine precision.
+
+    Parameters
+    ----------
+    n : int
+        Number of roots, 1..64.
+
+    Returns
+    -------
+    numpy.ndarray
+        The wavenumbers ``k_1 < ... < k_n`` (eq. 2.34), shape ``(n,)``.
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is not an integer in [1, 64].
     """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= 64:
         raise ValueError(f"n = {n!r} must be an integer in [1, 64]")
@@ -219,9 +234,24 @@ class Basis:
         return int(self.k.size)
 
     def eval(self, x: float | np.ndarray, derivative: int = 0) -> np.ndarray:
-        """Mode values (``derivative=0``), slopes (1) or curvatures (2) at ``x``.
+        """Evaluate mode values (``derivative=0``), slopes (1) or curvatures (2) at ``x``.
 
-        Returns an array of shape ``(n,)`` for scalar ``x`` and ``(len(x), n)`` otherwise.
+        Parameters
+        ----------
+        x : float or numpy.ndarray
+            Position(s) along the beam, in [0, 1] (units of l).
+        derivative : {0, 1, 2}
+            Order of the derivative with respect to x.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``(n,)`` for scalar ``x``, ``x.shape + (n,)`` otherwise.
+
+        Raises
+        ------
+        ValueError
+            If ``derivative`` is not 0, 1 or 2, or ``x`` is not finite or leaves [0, 1].
         """
         if derivative not in (0, 1, 2):
             raise ValueError(f"derivative = {derivative!r} must be 0, 1 or 2")
@@ -262,7 +292,23 @@ class Basis:
 
 
 def cantilever(n: int) -> Basis:
-    """Clamped-free basis with ``n`` modes, ``1 <= n <= 16``."""
+    """Return the clamped-free basis with ``n`` modes, ``1 <= n <= 16`` (eqs. 2.33-2.36).
+
+    Parameters
+    ----------
+    n : int
+        Number of modes, 1..:data:`~beamcart.params.MAX_MODES`.
+
+    Returns
+    -------
+    Basis
+        ``kind = "clamped-free"`` with the wavenumbers of :func:`cantilever_roots`.
+
+    Raises
+    ------
+    ValueError
+        If ``n`` is not an integer in [1, 16].
+    """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= MAX_MODES:
         raise ValueError(f"n_modes = {n!r} must be an integer in [1, {MAX_MODES}]")
     return Basis(kind="clamped-free", k=cantilever_roots(int(n)))
@@ -299,7 +345,26 @@ class TabulatedBasis:
         return int(self.coeffs.shape[2])
 
     def eval(self, x: float | np.ndarray, derivative: int = 0) -> np.ndarray:
-        """Mode values (0), slopes (1) or curvatures (2) at ``x`` (shape as :meth:`Basis.eval`)."""
+        """Evaluate mode values (0), slopes (1) or curvatures (2) at ``x`` from the table.
+
+        Parameters
+        ----------
+        x : float or numpy.ndarray
+            Position(s) along the beam, in [0, 1] (units of l).
+        derivative : {0, 1, 2}
+            Order of the derivative with respect to x.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape as :meth:`Basis.eval`: ``(n,)`` for scalar ``x``, ``x.shape + (n,)``
+            otherwise.
+
+        Raises
+        ------
+        ValueError
+            If ``derivative`` is not 0, 1 or 2, or ``x`` is not finite or leaves [0, 1].
+        """
         if derivative not in (0, 1, 2):
             raise ValueError(f"derivative = {derivative!r} must be 0, 1 or 2")
         xa = np.asarray(x, dtype=float)

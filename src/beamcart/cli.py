@@ -438,6 +438,16 @@ COMMANDS: dict[
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """Build the ``beamcart`` argument parser with one subcommand per entry of ``COMMANDS``.
+
+    Every subcommand gets ``-q/--quiet`` and ``-v/--verbose`` (mutually exclusive), its own
+    arguments from its ``_add_<name>`` and its ``_cmd_<name>`` handler as the ``handler``
+    default.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     parser = argparse.ArgumentParser(
         prog="beamcart",
         description="Cantilever beam with a traversing spring-mass cart: simulation, tuning "

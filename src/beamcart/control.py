@@ -436,6 +436,11 @@ _TARGET_CACHE: dict[tuple[Any, ...], Any] = {}
 _TARGET_CACHE_MAX = 64
 
 
+def clear_target_cache() -> None:
+    """Forget the cached tuning targets (benchmarks time a cold gain schedule with it)."""
+    _TARGET_CACHE.clear()
+
+
 def cached_targets(
     key: tuple[Any, ...], system: System, motion: Motion, t_end: float, tuning: str, grid_dt: float
 ) -> Any:

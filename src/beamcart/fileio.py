@@ -30,7 +30,6 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-
 __all__ = [
     "MARKERS",
     "OutputDir",

@@ -34,7 +34,7 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 from scipy.integrate._ivp.rk import RK45 as _SciPyRK45
 from scipy.integrate._ivp.rk import RungeKutta
 
-from .model import STATUS_OK, rhs_into
+from .model import STATUS_OK, rhs_arrays
 from .params import check_real
 
 __all__ = [
@@ -613,7 +613,9 @@ def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work) -> float:
     h0 = min(h0, interval)
     for i in range(n):
         y1[i] = y0[i] + h0 * f0[i]
-    rhs_into(t0 + h0, y1, f1, data, work)
+    par, stiff, k, bb, bc, _tip, mb, mc, gb, gc = data
+    M, fw, ph, ev, gv = work
+    rhs_arrays(t0 + h0, y1, f1, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv)
     d2 = 0.0
     for i in range(n):
         sc = atol + abs(y0[i]) * rtol
@@ -675,6 +677,9 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
     Q = lw.Q
     rtol = opts.rtol
     atol = opts.atol
+    # the model's arrays, unpacked once (a field read per call would cost a reference count)
+    par, stiff, k, bb, bc, _tip, mb, mc, gb, gc = data
+    M, fw, ph, ev, gv = work
     n = y.size
     n_stages = tab.n_stages
     n_total = A.shape[0]
@@ -723,7 +728,10 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
                     for j in range(s):
                         acc += A[s, j] * K[j, i]
                     ytmp[i] = y[i] + h * acc
-                st = rhs_into(t + C[s] * h, ytmp, K[s], data, work)
+                st = rhs_arrays(
+                    t + C[s] * h, ytmp, K[s], par, stiff, k, bb, bc, mb, mc, gb, gc,
+                    M, fw, ph, ev, gv,
+                )  # fmt: skip
                 if st != STATUS_OK:
                     break
             if st == STATUS_OK:
@@ -732,7 +740,9 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
                     for j in range(n_stages):
                         acc += B[j] * K[j, i]
                     ynew[i] = y[i] + h * acc
-                st = rhs_into(t_new, ynew, fnew, data, work)
+                st = rhs_arrays(
+                    t_new, ynew, fnew, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv
+                )
             counters[2] += n_stages
             err = np.inf
             if st != STATUS_OK:
@@ -774,7 +784,10 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
                     for j in range(s):
                         acc += A[s, j] * K[j, i]
                     ytmp[i] = y[i] + h * acc
-                rhs_into(t + C[s] * h, ytmp, K[s], data, work)
+                rhs_arrays(
+                    t + C[s] * h, ytmp, K[s], par, stiff, k, bb, bc, mb, mc, gb, gc,
+                    M, fw, ph, ev, gv,
+                )  # fmt: skip
             counters[2] += n_total - n_stages - 1
             for r in range(degree):  # interpolant coefficients, once per step
                 for i in range(n):

@@ -280,6 +280,20 @@ def frequencies(
         the quadratic eigenvalue problem.
     kdp, kdq : float
         Velocity gains (the tuning uses the undamped system, kdp = kdq = 0).
+
+    Returns
+    -------
+    Frequencies
+        For ``"one_mode"`` the three frequencies ``Omega_1 = sqrt(w_p^2 - kdp^2 / 4)``,
+        ``Omega_2``, ``Omega_3`` (NaN for the pair if the quartic has no root with positive
+        real part); for ``"n_mode"`` all ``n + 2``.
+
+    Raises
+    ------
+    ValueError
+        If the cart state is out of range (s in [0, 1], sdot in [-10, 10], sddot in
+        [-100, 100]), ``model`` is unknown, ``kdq != 0`` with ``"one_mode"``, or the n-mode
+        problem has fewer than three oscillatory roots.
     """
     s, sd, sdd = _check_state(s, sdot, sddot)
     if model == "one_mode":

@@ -217,21 +217,32 @@ def frame(t, y, data, work):
         cart ``th = phi'(s).alpha``, ``vt = phi(s).alpha'``, ``a1 = phi'(s).alpha'`` and
         ``c2 = phi''(s).alpha`` (module docstring).
     """
-    par = data.par
-    ph = work.ph
-    n = data.stiff.size
-    pp_eval(data.mb, data.mc, t, work.ev)
-    pp_eval(data.gb, data.gc, t, work.gv)
-    s = work.ev[0, 0]
+    return frame_arrays(
+        t, y, data.par, data.k, data.bb, data.bc, data.mb, data.mc, data.gb, data.gc,
+        work.ph, work.ev, work.gv,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def frame_arrays(t, y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv):
+    """:func:`frame` on the unpacked arrays of :class:`KernelData` and :class:`Workspace`.
+
+    The compiled loop calls the ``*_arrays`` forms with arrays it unpacked once: reading fields
+    of the bundles inside the right-hand side costs a reference count per array and call.
+    """
+    n = ph.shape[1]
+    pp_eval(mb, mc, t, ev)
+    pp_eval(gb, gc, t, gv)
+    s = ev[0, 0]
     if par[P_ANALYTIC] != 0.0:
         for i in range(n):
             c = N_PAR + 4 * i
-            f0, f1, f2 = mode_eval(data.k[i], par[c], par[c + 1], par[c + 2], par[c + 3], s)
+            f0, f1, f2 = mode_eval(k[i], par[c], par[c + 1], par[c + 2], par[c + 3], s)
             ph[0, i] = f0
             ph[1, i] = f1
             ph[2, i] = f2
     else:
-        pp_eval(data.bb, data.bc, s, ph)
+        pp_eval(bb, bc, s, ph)
     th = 0.0
     vt = 0.0
     a1 = 0.0
@@ -243,7 +254,7 @@ def frame(t, y, data, work):
         vt += ph[0, i] * ald
         a1 += ph[1, i] * ald
         c2 += ph[2, i] * al
-    return work.ev[1, 0], work.ev[2, 0], th, vt, a1, c2
+    return ev[1, 0], ev[2, 0], th, vt, a1, c2
 
 
 @njit(cache=True)
@@ -270,14 +281,18 @@ def accel(t, y, data, work) -> int:
         Status: 0 (``STATUS_OK``), or 1 (``STATUS_SINGULAR``) if ``M`` is not positive definite
         at this state, in which case ``work.f`` is not a valid result.
     """
-    par = data.par
-    M = work.M
-    f = work.f
-    ph = work.ph
-    gv = work.gv
-    n = data.stiff.size
+    return accel_arrays(
+        t, y, data.par, data.stiff, data.k, data.bb, data.bc, data.mb, data.mc, data.gb,
+        data.gc, work.M, work.f, work.ph, work.ev, work.gv,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+    """:func:`accel` on the unpacked arrays (see :func:`frame_arrays`)."""
+    n = stiff.size
     m = par[P_M]
-    sd, sdd, th, vt, a1, c2 = frame(t, y, data, work)
+    sd, sdd, th, vt, a1, c2 = frame_arrays(t, y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv)
     p = y[0]
     q = y[1]
     pd = y[n + 2]
@@ -303,7 +318,7 @@ def accel(t, y, data, work) -> int:
     g0 = sdd * th + sd * (sd + pd) * c2 + (2.0 * sd + pd) * a1
     g1 = lagr * (sd * (sd + pd) * th - pd * vt + sd * qd)
     for i in range(n):
-        f[2 + i] = -data.stiff[i] * y[2 + i] - m * (ph[0, i] * g0 + ph[1, i] * g1)
+        f[2 + i] = -stiff[i] * y[2 + i] - m * (ph[0, i] * g0 + ph[1, i] * g1)
     return _cholesky_solve(M, f)
 
 
@@ -331,11 +346,20 @@ def rhs_into(t, y, dy, data, work) -> int:
     int
         Status of the mass-matrix solve: 0 ok, 1 if ``M`` is not positive definite.
     """
-    nx = data.stiff.size + 2
-    status = accel(t, y, data, work)
+    return rhs_arrays(
+        t, y, dy, data.par, data.stiff, data.k, data.bb, data.bc, data.mb, data.mc, data.gb,
+        data.gc, work.M, work.f, work.ph, work.ev, work.gv,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+    """:func:`rhs_into` on the unpacked arrays (see :func:`frame_arrays`)."""
+    nx = stiff.size + 2
+    status = accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv)
     for i in range(nx):
         dy[i] = y[nx + i]
-        dy[nx + i] = work.f[i]
+        dy[nx + i] = f[i]
     return status
 
 
@@ -534,7 +558,11 @@ class Kernel:
             If the mass matrix is not positive definite at this state.
         """
         dy = np.empty_like(y)
-        st = rhs_into(float(t), y, dy, self.data, self.work)
+        d, w = self.data, self.work
+        st = rhs_arrays(
+            float(t), y, dy, d.par, d.stiff, d.k, d.bb, d.bc, d.mb, d.mc, d.gb, d.gc,
+            w.M, w.f, w.ph, w.ev, w.gv,
+        )  # fmt: skip
         if st != STATUS_OK:
             raise FloatingPointError(
                 f"mass matrix not positive definite at t = {t:.6g} (slope under the cart too "
@@ -635,6 +663,12 @@ def make_kernel(
     Returns
     -------
     Kernel
+
+    Raises
+    ------
+    ValueError
+        If the basis does not have ``system.n_modes`` modes, a non-clamped-free basis fails
+        :func:`beamcart.basis.tabulate`, or the gain schedule has the wrong shape.
     """
     if basis is None:
         basis = cantilever(system.n_modes)

@@ -2,7 +2,8 @@
 
 The page carries a tiny script that, once loaded, counts the images that decoded
 (``naturalWidth > 0``) and writes ``data-rendered="K/N"`` on ``#render-check``; the browser test
-(``tests/test_report.py``) loads the page in headless Chromium and reads that attribute back.
+(``tests/test_reproduce.py``, the browser test) loads the page in headless Chromium and reads
+that attribute back.
 """
 
 from __future__ import annotations

@@ -54,6 +54,18 @@ class Sweep:
     batch_size: int = 4
 
     def configs(self) -> list[dict[str, Any]]:
+        """Return the full config mapping of every run: the base with its overrides applied.
+
+        Returns
+        -------
+        list of dict
+            One per run, in run order; ``base`` is deep-copied, not modified.
+
+        Raises
+        ------
+        ConfigError
+            If an override key is not of the form ``"section.field"``.
+        """
         return [_apply(self.base, ov) for ov in self.runs]
 
     def digest(self) -> str:
@@ -67,6 +79,7 @@ class Sweep:
 
     @property
     def input_names(self) -> list[str]:
+        """Dotted config paths overridden by any run, in order of first appearance."""
         names: list[str] = []
         for ov in self.runs:
             names += [k for k in ov if k not in names]
@@ -84,7 +97,7 @@ def _apply(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def config_hash(cfg: dict[str, Any]) -> str:
-    """The canonical hash of one run's config (``RunConfig.digest``, as ``beamcart run``).
+    """Return the canonical hash of one run's config (``RunConfig.digest``, as ``beamcart run``).
 
     Parameters
     ----------

@@ -66,9 +66,16 @@ class Tuning:
 
     @property
     def sigma(self) -> float:
+        """Remaining frequency gap ``omega2 - omega3`` at the tuned ``omega_q``."""
         return self.omega2 - self.omega3
 
     def to_dict(self) -> dict[str, Any]:
+        """Return a plain-dict form: every field and ``sigma``.
+
+        Returns
+        -------
+        dict
+        """
         d = dataclasses.asdict(self)
         d["sigma"] = self.sigma
         return d
@@ -146,9 +153,23 @@ def tune(
     system : System
         ``m``, ``n_modes`` and ``formulation`` are used (``omega_p``, ``omega_q`` are outputs).
     s, sdot, sddot : float
-        Frozen cart state.
+        Frozen cart state: position in [0, 1] (units of l), speed in [-10, 10] and acceleration
+        in [-100, 100] (units of l / tau and l / tau^2).
     model : {"one_mode", "n_mode"}
         The thesis tunes on the one-mode quartic (3.6); ``"n_mode"`` uses all ``n_modes``.
+
+    Returns
+    -------
+    Tuning
+        ``omega_q*``, ``omega_p = 2 Omega_3`` and the pair ``Omega_2``, ``Omega_3`` at
+        ``omega_q*``. With no coupling (``m phi_1(s)^2 < 1e-14``, the cart at the clamp)
+        ``omega_q* = w_1``.
+
+    Raises
+    ------
+    ValueError
+        If ``model`` is unknown, the cart state is out of range, or no minimum of sigma is
+        bracketed.
     """
     if model not in MODELS:
         raise ValueError(f"model = {model!r} is not one of {', '.join(MODELS)}")
@@ -228,9 +249,18 @@ class TuningCurve:
 
     @property
     def sigma(self) -> np.ndarray:
+        """Remaining frequency gap ``omega2 - omega3`` along the curve."""
         return self.omega2 - self.omega3
 
     def to_xarray(self) -> xr.Dataset:
+        """Convert to an :class:`xarray.Dataset` on the dimension :attr:`coord`.
+
+        Returns
+        -------
+        xarray.Dataset
+            The coordinate ``coord`` (values :attr:`x`), one variable per other field and
+            ``sigma``; attributes ``model``, ``beamcart_version`` and ``Conventions``.
+        """
         import xarray as xr
 
         names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
@@ -242,6 +272,13 @@ class TuningCurve:
         return xr.Dataset(data, coords={self.coord: self.x}, attrs=attrs)
 
     def to_csv(self, path: Any) -> None:
+        """Write the curve as CSV: ``coord``, the other fields and ``sigma``, one row per point.
+
+        Parameters
+        ----------
+        path : str, Path or file
+            Destination, as :func:`numpy.savetxt` accepts it (not written atomically).
+        """
         names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
         cols = [self.x] + [getattr(self, k) for k in names if k != self.coord] + [self.sigma]
         header = ",".join([self.coord, *[k for k in names if k != self.coord], "sigma"])
@@ -250,6 +287,17 @@ class TuningCurve:
         )
 
     def plot(self, **kw: Any) -> Any:
+        """Plot the curve in the layout of thesis Figs. 3.3/3.4/3.6.
+
+        Parameters
+        ----------
+        **kw
+            Passed to :func:`beamcart.plots.tuning_plot` (``ax``, ``coord``, ``title``).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
         from .plots import tuning_plot
 
         return tuning_plot(self, **kw)
@@ -277,7 +325,29 @@ def _curve(coord: str, x: np.ndarray, items: list[Tuning], model: str) -> Tuning
 def tuning_curve(
     system: System, motion: Motion, t: np.ndarray, model: str = "one_mode"
 ) -> TuningCurve:
-    """Tuning at each time of ``t`` along ``motion`` (Fig. 3.3 uses it vs s)."""
+    """Tune at each time of ``t`` along ``motion`` (Fig. 3.3 uses it vs s).
+
+    Parameters
+    ----------
+    system : System
+        As :func:`tune`.
+    motion : Motion
+        Cart motion; s, s' and s'' are frozen at each time.
+    t : numpy.ndarray
+        Times (units of tau).
+    model : {"one_mode", "n_mode"}
+        As :func:`tune`; ``"one_mode"`` tunes all times at once.
+
+    Returns
+    -------
+    TuningCurve
+        With ``coord = "t"``.
+
+    Raises
+    ------
+    ValueError
+        As :func:`tune`.
+    """
     t = np.asarray(t, dtype=float)
     s, sd, sdd = motion(t)
     if model == "one_mode":
@@ -345,6 +415,7 @@ class OmegaSweep:
 
     @property
     def sigma(self) -> np.ndarray:
+        """Frequency gap ``omega2 - omega3`` for each ``omega_q``."""
         return self.omega2 - self.omega3
 
 
