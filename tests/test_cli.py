@@ -71,7 +71,7 @@ def test_shipped_examples_validate():
         (EXAMPLE.replace("[system]", "[system"), "malformed TOML"),
         (EXAMPLE + "\n[extra]\nx = 1\n", "unknown section [extra]"),
         (EXAMPLE.replace("t_end = 20.0", "t_end = -20.0"), "t_end"),
-        (EXAMPLE.replace("kdp = 0.3", 'kdp = "high"'), "controller.kdp must be a real number"),
+        (EXAMPLE.replace("kdp = 0.3", 'kdp = "high"'), "[controller] kdp must be a real number"),
     ],
 )
 def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, text, match):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -27,6 +28,8 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_RUN_FAILED = 1  # the integration stopped early (partial output written, marked)
 EXIT_USAGE = 2
+#: largest tuning curve ``beamcart tune --profile`` computes (points along the path)
+MAX_TUNING_POINTS = 1_000_000
 
 
 class UsageError(Exception):
@@ -150,6 +153,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         return EXIT_OK
     cfg = _load(args.config)
     _log(args, f"{args.config}: ok (t_end = {cfg.t_end:g}, sha256 {cfg.digest()[:12]})")
+    if "physical" not in head:
+        defaults = [
+            f"[{sec}] {key} = {val!r}"
+            for sec, table in cfg.to_dict().items()
+            for key, val in table.items()
+            if key not in (head.get(sec) or {}) and key != "kind"
+        ]
+        if defaults:
+            _log(args, "defaults used: " + "; ".join(defaults))
     return EXIT_OK
 
 
@@ -205,9 +217,17 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from .fileio import atomic_write
     from .motion import Trapezoid
 
-    if args.dt <= 0:
-        raise UsageError(f"--dt = {args.dt:g} must be > 0")
     motion = Trapezoid()
+    if not math.isfinite(args.dt) or args.dt <= 0:
+        raise UsageError(f"--dt = {args.dt!r} must be a finite number > 0")
+    if motion.t_end / args.dt > MAX_TUNING_POINTS:
+        raise UsageError(
+            f"--dt = {args.dt:g} gives {motion.t_end / args.dt:.3g} tuning points over the "
+            f"profile (t_end = {motion.t_end:g}); at most {MAX_TUNING_POINTS} are allowed "
+            "(raise --dt)"
+        )
+    if args.out:
+        check_output_path(args.out, args.force)  # before any work
     tt = np.arange(0.0, motion.t_end + 1e-9, args.dt)
     curve = tuning_curve(system, motion, tt, args.model)
     if args.json or not args.out:
@@ -253,8 +273,12 @@ def _add_frequencies(p: argparse.ArgumentParser) -> None:
 def _cmd_frequencies(args: argparse.Namespace) -> int:
     from .linear import frequencies
 
-    wp = args.omega_p if args.omega_p is not None else 2.0 * args.omega_q
-    system = _system(args, omega_p=wp, omega_q=args.omega_q)
+    from .params import check_real
+
+    wq = check_real("--omega-q", args.omega_q, lo=0.0, lo_open=True, hi=1e6)
+    wp = args.omega_p if args.omega_p is not None else 2.0 * wq
+    check_real("--omega-p", wp, lo=0.0, lo_open=True, hi=1e6)
+    system = _system(args, omega_p=wp, omega_q=wq)
     f = frequencies(system, args.s, args.sdot, args.sddot, model="n_mode")
     if args.json:
         print(json.dumps(f.to_dict(), indent=2))

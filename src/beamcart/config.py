@@ -176,11 +176,15 @@ class RunConfig:
         ValueError
             As :func:`beamcart.simulate.validate_inputs` and the controller's schedule.
         """
-        from .simulate import validate_inputs
+        from .model import make_kernel
+        from .simulate import check_feasible, check_initial_state, validate_inputs
 
-        validate_inputs(self.plant_system, self.motion, self.initial, self.solver, self.controller)
-        if hasattr(self.controller, "schedule"):
-            self.bound_controller.schedule(self.plant_system, self.motion, self.t_end)
+        plant, ctl = self.plant_system, self.bound_controller
+        t_end = validate_inputs(plant, self.motion, self.initial, self.solver, ctl)
+        gains = ctl.schedule(plant, self.motion, t_end)
+        kernel = make_kernel(plant, self.motion, gains, ctl.kdp, ctl.kdq)
+        check_feasible(kernel, t_end, self.solver, sampled=False)
+        check_initial_state(kernel, self.initial.state(plant))
 
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
@@ -202,13 +206,24 @@ def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> dict[str, A
     return dict(table)
 
 
-def _build(where: str, make: Any) -> Any:
+def _build(where: str | None, make: Any) -> Any:
+    """Call ``make()``; a ValueError/TypeError becomes a ConfigError naming the section.
+
+    ``where=None`` is for checks of the run as a whole (``[run] ...``; their messages name the
+    fields). A message that names the field as ``<section>.<key>`` is shortened to ``[section]
+    key`` (never ``[initial] initial.tip``).
+    """
     try:
         return make()
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:
-        raise ConfigError(f"[{where}] {exc}") from None
+        msg = str(exc)
+        if where is None:
+            raise ConfigError(f"[run] {msg}") from None
+        if msg.startswith(f"{where}."):  # the section is in the bracket already
+            msg = msg[len(where) + 1 :]
+        raise ConfigError(f"[{where}] {msg}") from None
 
 
 _PHYSICAL_KEYS = (*_keys(Physical), "n_modes", "formulation")
@@ -301,6 +316,11 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
             }
         )
         return dataclasses.replace(cfg, provenance=prov)
+    if "system" not in data:
+        raise ConfigError(
+            "a run config needs a [system] section (nondimensional) or a [physical] section (SI "
+            "units); an empty file would silently run every default"
+        )
     unknown = sorted(set(data) - set(SECTIONS))
     if unknown:
         raise ConfigError(
@@ -330,7 +350,7 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
     sol_d = _check_keys("solver", data.get("solver", {}), _SECTIONS["solver"])
     solver = _build("solver", lambda: SolverOptions(**sol_d))
     cfg = RunConfig(system, motion, initial, controller, solver, plant=plant)
-    _build("solver", cfg.check)
+    _build(None, cfg.check)
     return cfg
 
 

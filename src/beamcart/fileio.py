@@ -50,6 +50,10 @@ __all__ = [
 MARKERS = ("summary.json", "sweep.json", "tuning.nc")
 
 
+#: top-level folders that hold kernel pseudo-filesystems, never output
+_PSEUDO_FILESYSTEMS = ("proc", "sys", "dev")
+
+
 class OutputError(ValueError):
     """An output path that cannot (or must not) be written; the message says why."""
 
@@ -287,9 +291,12 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
         If the path is a file, lies under a file, is not writable, or exists and may not be
         replaced (no ``force``, not written by beamcart, or a protected folder).
     """
-    d = Path(dest)
     if str(dest).strip() == "":
         raise OutputError(f"{flag} must not be empty")
+    d = Path(dest)
+    top = d.absolute().parts[1:2]
+    if top and top[0] in _PSEUDO_FILESYSTEMS:
+        raise OutputError(f"{flag} {d}: /{top[0]} is not a place for output (a kernel filesystem)")
     why = _protected(d)
     if why is not None:
         raise OutputError(f"{flag} {d} cannot be an output folder: {why}")

@@ -649,11 +649,14 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
     t_bound : float
         No step crosses it; the run returns ``RUN_DONE`` there.
     t_pause : float
-        The run returns ``RUN_PAUSED`` after the first accepted step past it.
+        The run returns ``RUN_PAUSED`` after the first accepted step past it. Pauses never
+        change the step sequence.
     t_out, y_out : numpy.ndarray
         Sample times and the samples, written as they are passed.
     counters : numpy.ndarray
-        ``[next sample, steps, rhs evaluations, rejected steps]``, updated.
+        ``[next sample, steps, rhs evaluations, rejected steps, pause at step]``, updated; the
+        run also pauses once the step count reaches the last entry (a bound on the work of one
+        call, so that progress and Ctrl-C are served however stiff the problem).
 
     Returns
     -------
@@ -816,7 +819,7 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
             state[0] = t
             state[1] = h_abs
             return RUN_DIVERGED
-        if t >= t_pause and t < t_bound:
+        if (t >= t_pause or counters[1] >= counters[4]) and t < t_bound:
             state[0] = t
             state[1] = h_abs
             return RUN_PAUSED

@@ -61,6 +61,12 @@ Y_LIMIT = 1e3
 H_FLOOR_REL = 1e-13
 #: most sample periods a sampled-data controller may have in one run
 MAX_CONTROL_SAMPLES = 10_000_000
+#: target wall time of one compiled call of the loop (progress and Ctrl-C are served between)
+CHUNK_SECONDS = 0.1
+#: an explicit pair needs h <= STABILITY_RANGE / rate on the stiffest rate of the system (a
+#: generous bound: DOP853's stability interval on the imaginary axis is about 4.3-6; RKF45's and
+#: RK45's are smaller), so t_end * rate / STABILITY_RANGE is a lower bound on the steps needed
+STABILITY_RANGE = 10.0
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
@@ -152,6 +158,114 @@ def validate_inputs(
                 f"{MAX_CONTROL_SAMPLES:.0e} are allowed"
             )
     return t_end
+
+
+def stiffest_rate(kernel: Kernel, t_end: float, sampled: bool = False) -> tuple[float, str]:
+    """The fastest rate of the linear dynamics an explicit method must resolve, and its source.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The model, with its gain schedule.
+    t_end : float
+        End of the run.
+    sampled : bool
+        True for a sampled-data controller (its gains are not known in advance; only the beam
+        and the passive springs count then).
+
+    Returns
+    -------
+    rate : float
+        ``max(sqrt(K_n), sqrt(omega_p^2 - K_p), sqrt(omega_q^2 - K_q), |K_dp|, |K_dq|)`` over the
+        schedule (rad per unit time, or 1 per unit time for the damping rates).
+    what : str
+        Which term it is (for messages).
+    """
+    from .model import P_WP2, P_WQ2
+    from .piecewise import pp_table
+
+    d = kernel.data
+    cands = [(float(np.sqrt(np.max(d.stiff))), f"beam mode {d.stiff.size}")]
+    if sampled:
+        return cands[0]
+    b = d.gb[(d.gb >= 0.0) & (d.gb <= t_end)]
+    t = np.unique(np.concatenate([b, 0.5 * (b[1:] + b[:-1]), [0.0, t_end]]))
+    g = pp_table(d.gb, d.gc, t)[0]  # (len(t), 4): kp, kq, kdp, kdq
+    cands += [
+        (float(np.sqrt(max(np.max(d.par[P_WP2] - g[:, 0]), 0.0))), "the p spring (omega_p, K_p)"),
+        (float(np.sqrt(max(np.max(d.par[P_WQ2] - g[:, 1]), 0.0))), "the q spring (omega_q, K_q)"),
+        (float(np.max(np.abs(g[:, 2]))), "the damping gain kdp"),
+        (float(np.max(np.abs(g[:, 3]))), "the damping gain kdq"),
+    ]
+    return max(cands)
+
+
+def check_feasible(kernel: Kernel, t_end: float, options: SolverOptions, sampled: bool) -> None:
+    """Refuse, before it starts, a run that cannot finish within ``options.max_steps``.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The model with its schedule.
+    t_end : float
+        End of the run.
+    options : SolverOptions
+        Step budget and largest step.
+    sampled : bool
+        Whether the controller is sampled-data (:func:`stiffest_rate`).
+
+    Raises
+    ------
+    ValueError
+        If ``t_end / max_step`` or the stability bound ``t_end * rate / STABILITY_RANGE`` of an
+        explicit method exceeds the budget; the message says which and how to fix it.
+    """
+    if math.isfinite(options.max_step) and t_end / options.max_step > options.max_steps:
+        raise ValueError(
+            f"max_step = {options.max_step:g} needs at least {t_end / options.max_step:.3g} "
+            f"steps over t_end = {t_end:g}, more than max_steps = {options.max_steps}; raise "
+            "max_step or max_steps, or shorten t_end"
+        )
+    rate, what = stiffest_rate(kernel, t_end, sampled)
+    need = t_end * rate / STABILITY_RANGE
+    if need > options.max_steps:
+        raise ValueError(
+            f"the system is too stiff for an explicit method within max_steps = "
+            f"{options.max_steps}: {what} has rate {rate:.3g} per unit time, so {options.method} "
+            f"needs at least ~{need:.3g} steps over t_end = {t_end:g}; lower that stiffness "
+            "(e.g. a smaller omega_q or damping gain), shorten t_end, or raise max_steps"
+        )
+
+
+def check_initial_state(kernel: Kernel, y0: np.ndarray) -> None:
+    """Refuse an initial state at which the mass matrix is not positive definite.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The model.
+    y0 : numpy.ndarray
+        Initial state.
+
+    Raises
+    ------
+    ValueError
+        With the value of ``m th^2 |phi(s)|^2`` (it must stay below 1, ``docs/model.md``).
+    """
+    try:
+        kernel.rhs(0.0, y0)
+    except FloatingPointError:
+        from .model import P_M, frame
+
+        n = kernel.n_modes
+        _, _, th, _, _, _ = frame(0.0, y0, kernel.data, kernel.work)
+        phi2 = float(np.sum(kernel.work.ph[0] ** 2))
+        m = float(kernel.data.par[P_M])
+        raise ValueError(
+            f"the initial state is outside the small-slope model: m th^2 |phi(s)|^2 = "
+            f"{m * th * th * phi2:.3g} >= 1 at t = 0 (slope under the cart th = {th:.3g} with "
+            f"{n} modes); start with a smaller initial deflection or fewer modes"
+        ) from None
 
 
 class _Progress:
@@ -322,10 +436,14 @@ def _run_fast(
     )
     n = run.y.size
     lw = LoopWork.for_tableau(tab, n)
-    counters = np.array([1, 0, 0, 0], dtype=np.int64)  # next sample, steps, rhs evals, rejected
+    # next sample, steps, rhs evals, rejected, pause at step
+    counters = np.array([1, 0, 0, 0, 0], dtype=np.int64)
     state = np.array([0.0, 0.0])
     f = np.empty(n)
-    chunk = t_end / 200.0  # pause points for progress and Ctrl-C; they do not alter the steps
+    # pause points for progress and Ctrl-C (they do not alter the steps): every 1/200 of the
+    # run, and after a step budget sized so that one compiled call lasts about CHUNK_SECONDS
+    chunk = t_end / 200.0
+    budget = 2000
     y = run.y
     try:
         for tb in ends:
@@ -336,6 +454,8 @@ def _run_fast(
             code = RUN_PAUSED
             while code == RUN_PAUSED:
                 t_pause = min(state[0] + chunk, tb)
+                counters[4] = counters[1] + budget
+                c0 = time.perf_counter()
                 code = rk_run(
                     tab,
                     opts,
@@ -351,6 +471,10 @@ def _run_fast(
                     run.y_out,
                     counters,
                 )
+                spent = time.perf_counter() - c0
+                if spent > 0.0:  # steer the next call's step budget to CHUNK_SECONDS
+                    scale = min(4.0, max(0.25, CHUNK_SECONDS / spent))
+                    budget = int(min(max(budget * scale, 10), 10_000_000))
                 run.t = float(state[0])
                 progress.update(run.t)
             run.message = failure_message(code, state[0], state[1], options.max_steps)
@@ -540,6 +664,8 @@ def simulate(
         kernel = make_kernel(system, motion, gains, kdp=ctl.kdp, kdq=ctl.kdq, basis=basis)
     tip1 = float(kernel.data.tip[0])
     y0 = initial.state(system, tip_value=2.0 if basis is None else tip1)
+    check_feasible(kernel, t_end_, opts, sampled)
+    check_initial_state(kernel, y0)
     t_out = _sample_times(t_end_, opts.sample_dt)
     run = _Run(kernel, y0, t_out)
     ends = _segments(t_end_, ctl)

@@ -1,0 +1,191 @@
+"""Output files and folders (beamcart.fileio): never lose a user's data (issue #10, items 1, 2, 18).
+
+The process tests run the real command line (``python -m beamcart.cli``) in temporary folders.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from beamcart.cli import main
+from beamcart.fileio import OutputDir, OutputError, atomic_write, check_output_path, digest
+
+CFG = """
+[system]
+m = 1.0
+[motion]
+kind = "trapezoid"
+t1 = 2.0
+t2 = 4.0
+t3 = 6.0
+[solver]
+sample_dt = 0.05
+"""
+
+
+def _cli(args, cwd, **kw):
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    return subprocess.run(
+        [sys.executable, "-m", "beamcart.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        **kw,
+    )
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def test_canonical_digest_ignores_key_order_and_numpy_types():
+    import numpy as np
+
+    assert digest({"a": 1.0, "b": [1, 2]}) == digest({"b": [np.int64(1), 2], "a": np.float64(1)})
+    assert digest({"a": 1.0}) != digest({"a": 1.0000001})
+
+
+@pytest.mark.system
+def test_force_never_deletes_the_current_directory(tmp_path):
+    (tmp_path / "c.toml").write_text(CFG)
+    (tmp_path / "notes.txt").write_text("my notes")
+    before = _tree(tmp_path)
+    for cmd in (["run", "c.toml", "--out", ".", "--force"], ["run", "c.toml", "--out", ".."]):
+        p = _cli(cmd, cwd=tmp_path)
+        assert p.returncode == 2, p.stderr
+        assert p.stderr.count("\n") == 1 and "current directory or one of its parents" in p.stderr
+    assert _tree(tmp_path) == before
+
+
+@pytest.mark.system
+def test_sweep_usage_error_with_force_deletes_nothing(tmp_path):
+    (tmp_path / "c.toml").write_text(CFG)
+    (tmp_path / "s.toml").write_text('base = "c.toml"\n[grid]\n"controller.kdq" = [0.0, 0.2]\n')
+    res = tmp_path / "results"
+    p = _cli(["sweep", "s.toml", "--out", "results", "--executor", "serial"], cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    (res / "notes.txt").write_text("do not lose me")
+    before = _tree(tmp_path)
+    bad = [
+        [
+            "sweep",
+            "s.toml",
+            "--out",
+            "results",
+            "--force",
+            "--executor",
+            "process",
+            "--scheduler",
+            "tcp://127.0.0.1:1",
+        ],  # fmt: skip
+        ["sweep", "s.toml", "--out", ".", "--force", "--executor", "serial"],
+        ["sweep", "missing.toml", "--out", "results", "--force"],
+    ]
+    for cmd in bad:
+        p = _cli(cmd, cwd=tmp_path)
+        assert p.returncode == 2, (cmd, p.stderr)
+        assert p.stderr.startswith("beamcart: error:") and p.stderr.count("\n") == 1
+        assert _tree(tmp_path) == before, cmd
+
+
+def test_force_replaces_only_beamcart_folders(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CFG)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("years of work")
+    assert main(["run", str(cfg), "--out", str(mine), "--force", "--no-plot"]) == 2
+    err = capsys.readouterr().err
+    assert "was not written by beamcart" in err and (mine / "thesis.tex").exists()
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out), "--no-plot", "-q"]) == 0
+    (out / "extra.txt").write_text("x")
+    assert main(["run", str(cfg), "--out", str(out), "--force", "--no-plot", "-q"]) == 0
+    assert not (out / "extra.txt").exists() and (out / "summary.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "mine", "out"]
+
+
+@pytest.mark.system
+def test_concurrent_runs_never_replace_each_other_silently(tmp_path):
+    (tmp_path / "c.toml").write_text(CFG)
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    cmd = [sys.executable, "-m", "beamcart.cli", "run", "c.toml", "--out", "out", "--no-plot"]
+    procs = [
+        subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
+        for _ in range(3)
+    ]
+    results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
+    codes = sorted(rc for rc, _ in results)
+    assert codes == [0, 2, 2], results
+    for rc, err in results:
+        if rc == 2:
+            assert "written by another process meanwhile" in err and "this result is in" in err
+    # the winner's result is complete; each loser's is kept under the name it printed
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["complete"] is True
+    kept = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("out."))
+    assert kept == ["out.1", "out.2"]
+    for k in kept:
+        assert (tmp_path / k / "summary.json").exists()
+        assert any(k in err for _, err in results)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_commit_refuses_a_destination_filled_meanwhile(tmp_path):
+    dest = tmp_path / "d"
+    a = OutputDir(dest, force=False)
+    (a.path("summary.json")).write_text('{"beamcart_version": "x"}')
+    dest.mkdir()
+    (dest / "user.txt").write_text("someone else's")
+    with pytest.raises(OutputError, match=r"nothing was replaced, this result is in .*d\.1"):
+        a.commit()
+    assert (dest / "user.txt").read_text() == "someone else's"
+    assert (tmp_path / "d.1" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o077])
+def test_files_and_folders_respect_the_umask(tmp_path, mask):
+    old = os.umask(mask)
+    try:
+        f = atomic_write(tmp_path / "f.json", lambda p: p.write_text("{}"))
+        d = OutputDir(tmp_path / "dir", force=False)
+        (d.path("x.txt")).write_text("x")
+        dest = d.commit()
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~mask
+    assert stat.S_IMODE(dest.stat().st_mode) == 0o777 & ~mask
+
+
+@pytest.mark.parametrize(
+    ("target", "match"),
+    [
+        ("file/sub", "lies under"),
+        ("file", "exists and is not a directory"),
+        ("/proc/beamcart-test", "not a place for output"),
+        ("/sys/beamcart-test", "not a place for output"),
+        ("", "must not be empty"),
+    ],
+)
+def test_bad_output_paths_are_refused_before_anything_is_written(tmp_path, target, match):
+    (tmp_path / "file").write_text("x")
+    path = target if target.startswith("/") or not target else str(tmp_path / target)
+    with pytest.raises(OutputError, match=match):
+        check_output_path(path, force=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
+def test_unwritable_parent_is_refused(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir(mode=0o500)
+    with pytest.raises(OutputError, match="not writable"):
+        check_output_path(ro / "out", force=False)
