@@ -1,6 +1,7 @@
 """Command line: beamcart run / validate (issue: core CLI)."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -186,3 +187,55 @@ def test_frequencies_command(capsys):
     d = json.loads(capsys.readouterr().out)
     assert len(d["omega"]) == 10 and d["omega1"] == pytest.approx(4.2)
     assert main(["frequencies", "--m", "1", "--s", "0.5", "--omega-q", "-2"]) == 2
+
+
+def test_plot_redraws_a_saved_run(tmp_path, capsys):
+    cfg = _write(tmp_path, EXAMPLE)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out), "--no-plot", "-q"]) == 0
+    png = tmp_path / "fig.png"
+    assert main(["plot", str(out / "response.nc"), "--out", str(png), "-q"]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["plot", str(out / "response.nc"), "--out", str(png)]) == 2  # exists
+    assert "use --force" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "nope.nc")]) == 2
+    (tmp_path / "junk.nc").write_text("not netcdf")
+    assert main(["plot", str(tmp_path / "junk.nc")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("beamcart: error:") for e in err)
+
+
+def test_si_config_reports_in_si(tmp_path):
+    import json
+
+    out = tmp_path / "si"
+    assert main(["run", "examples/physical_steel_strip.toml", "--out", str(out), "-q"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    sc = s["si"]["scales"]
+    assert abs(s["si"]["t_final_s"] - s["t_final"] * sc["time_s"]) < 1e-12 * s["si"]["t_final_s"]
+    assert abs(s["si"]["tip_m"]["max_abs"] - s["tip"]["max_abs"] * sc["length_m"]) < 1e-15
+    import beamcart as bc
+
+    r = bc.load(out / "response.nc")
+    assert r.scales is not None and r.scales.time == sc["time_s"]
+    fig = r.plot()
+    assert fig.axes[-1].get_xlabel() == "t [s]"
+
+
+def test_missing_physical_key_is_named(tmp_path, capsys):
+    text = Path("examples/physical_steel_strip.toml").read_text()
+    lines = [ln for ln in text.splitlines() if not ln.startswith("modulus")]
+    cfg = _write(tmp_path, "\n".join(lines))
+    assert main(["validate", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "[physical]" in err and "modulus" in err and err.count("\n") == 1
+
+
+def test_empty_config_is_refused_and_validate_lists_defaults(tmp_path, capsys):
+    cfg = _write(tmp_path, "# nothing here\n")
+    assert main(["validate", str(cfg)]) == 2
+    assert "needs a [system] section" in capsys.readouterr().err
+    cfg = _write(tmp_path, "[system]\nm = 0.5\n")
+    assert main(["validate", str(cfg)]) == 0
+    err = capsys.readouterr().err
+    assert "defaults used:" in err and "[solver] rtol = 1e-08" in err and "m = 0.5" not in err

@@ -86,7 +86,7 @@ def test_sweep_usage_error_with_force_deletes_nothing(tmp_path):
             "process",
             "--scheduler",
             "tcp://127.0.0.1:1",
-        ],  # fmt: skip
+        ],
         ["sweep", "s.toml", "--out", ".", "--force", "--executor", "serial"],
         ["sweep", "missing.toml", "--out", "results", "--force"],
     ]

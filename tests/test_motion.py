@@ -77,3 +77,12 @@ def test_overshooting_spline_is_caught():
     # every sample lies in [0, 1] but the spline between them leaves the beam
     with pytest.raises(ValueError, match="leaves the beam"):
         Tabulated(t=(0, 1, 2, 3, 4), s=(0, 1, 1, 0, 0), bc="natural")
+
+
+def test_from_callable_accepts_scalar_only_functions_and_reports_failures():
+    import math
+
+    m = from_callable(lambda t: 0.5 + 0.1 * math.sin(t), 10.0, num=50)  # math.sin: scalars only
+    assert abs(m.position(3.0) - (0.5 + 0.1 * math.sin(3.0))) < 1e-4
+    with pytest.raises(ValueError, match="the motion callable failed"):
+        from_callable(lambda t: {}["x"], 10.0)

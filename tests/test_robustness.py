@@ -128,3 +128,25 @@ def test_outputs_record_version_config_and_hash(tmp_path):
     info = Image.open(out / "response.png").info
     assert s["config_sha256"] in info["Description"] and __version__ in info["Software"]
     _ = os
+
+
+@pytest.mark.system
+def test_ctrl_c_answers_within_two_seconds_on_a_stiff_config(tmp_path):
+    """A stiff run that is allowed (budget raised) still stops within 2 s of SIGINT (#10, 12)."""
+    cfg = tmp_path / "stiff.toml"
+    cfg.write_text(
+        "[system]\nm = 1.0\nomega_q = 1e5\nn_modes = 8\n[solver]\nmax_steps = 1000000000\n"
+    )
+    out = tmp_path / "out"
+    p = subprocess.Popen(_cmd(cfg, out, "--no-plot"), stderr=subprocess.PIPE, text=True)
+    line = p.stderr.readline()
+    assert line.startswith("running"), line
+    time.sleep(1.5)
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    err = p.communicate(timeout=60)[1]
+    latency = time.perf_counter() - t0
+    assert p.returncode == 1, err
+    assert "interrupted" in err
+    assert latency < 2.0, f"{latency:.2f} s to stop (writing the partial result included)"
+    assert json.loads((out / "summary.json").read_text())["complete"] is False

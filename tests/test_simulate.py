@@ -167,3 +167,32 @@ def test_scipy_final_rounding_remainder_is_not_a_collapse():
     )
     assert r.complete, r.stats.message
     assert r.t[-1] == 0.5 and r.t.size == 51
+
+
+def test_netcdf_round_trip_gives_the_same_result(tmp_path):
+    """Result.from_netcdf (beamcart.load) reads back what to_netcdf wrote (#10, item 17)."""
+    import xarray as xr
+
+    from beamcart import metrics
+
+    r = bc.simulate(
+        bc.System(),
+        bc.Trapezoid(t1=5, t2=10, t3=15),
+        controller=bc.InternalResonanceController(kdp=0.3, kdq=0.2),
+    )
+    path = r.to_netcdf(tmp_path / "r.nc")
+    back = bc.load(path)
+    np.testing.assert_array_equal(back.t, r.t)
+    np.testing.assert_array_equal(back.y, r.y)
+    np.testing.assert_array_equal(back.diag, r.diag)
+    assert back.system == r.system and back.motion.to_dict() == r.motion.to_dict()
+    assert back.stats == r.stats and back.options == r.options
+    assert back.config_sha256 == r.config_sha256 and back.controller == r.controller
+    assert metrics.summarize(back) == metrics.summarize(r)
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        assert ds.attrs["Conventions"] == "CF-1.8"
+        for v in (*ds.data_vars, "t"):
+            assert ds[v].attrs.get("units") == "1" and ds[v].attrs.get("long_name"), v
+        assert ds["tip"].encoding.get("zlib") or ds["tip"].encoding.get("compression")
+    with pytest.raises(ValueError, match="cannot read"):
+        bc.load(tmp_path / "missing.nc")

@@ -27,6 +27,7 @@ from .params import Physical as Physical
 from .params import Scales as Scales
 from .params import System as System
 from .result import Result as Result
+from .result import load as load
 from .simulate import simulate as simulate
 from .tuning import tune as tune
 from .version import __version__ as __version__
@@ -52,6 +53,7 @@ __all__ = [
     "__version__",
     "cantilever",
     "from_callable",
+    "load",
     "simulate",
     "tune",
 ]

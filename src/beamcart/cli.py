@@ -272,7 +272,6 @@ def _add_frequencies(p: argparse.ArgumentParser) -> None:
 
 def _cmd_frequencies(args: argparse.Namespace) -> int:
     from .linear import frequencies
-
     from .params import check_real
 
     wq = check_real("--omega-q", args.omega_q, lo=0.0, lo_open=True, hi=1e6)
@@ -355,7 +354,7 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .config import ConfigError
-    from .sweep import load_sweep, run_sweep
+    from .sweep import SweepInterrupted, load_sweep, run_sweep
 
     try:
         sweep = load_sweep(args.spec)
@@ -396,6 +395,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         )
         if fresh is not None:
             fresh.commit()
+    except SweepInterrupted as exc:  # like `beamcart run`: one line, exit 1, records kept
+        if fresh is not None:
+            fresh.discard()
+            print(
+                f"beamcart: interrupted ({exc.done} of {exc.total} runs done; nothing replaced: "
+                f"with --force {out} changes only when the whole sweep completes)",
+                file=sys.stderr,
+            )
+        else:
+            print(
+                f"beamcart: interrupted ({exc.done} of {exc.total} runs done; run the same "
+                "command again to resume)",
+                file=sys.stderr,
+            )
+        return EXIT_RUN_FAILED
     except BaseException:
         if fresh is not None:
             fresh.discard()
@@ -416,6 +430,51 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------------------- plot
+def _add_plot(p: argparse.ArgumentParser) -> None:
+    p.add_argument("response", help="a response.nc written by `beamcart run`")
+    p.add_argument("--out", help="PNG to write (default: <response>.png beside the file)")
+    p.add_argument("--force", action="store_true", help="replace an existing PNG")
+    p.add_argument("--title", help="figure title (default: the file name)")
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .fileio import atomic_write
+    from .result import Result
+
+    src = Path(args.response)
+    if not src.is_file():
+        raise UsageError(f"{src}: no such file")
+    dest = Path(args.out) if args.out else src.with_suffix(".png")
+    if dest.suffix.lower() != ".png":
+        raise UsageError(f"--out {dest} must be a .png file")
+    if dest.exists() and not args.force:
+        raise UsageError(f"{dest} exists (use --force to replace it)")
+    if dest.exists() and not dest.is_file():
+        raise UsageError(f"--out {dest} exists and is not a file")
+    result = Result.from_netcdf(src)
+    fig = result.plot(title=args.title or src.stem)
+    from .version import __version__
+
+    atomic_write(
+        dest,
+        lambda tmp: fig.savefig(
+            tmp,
+            format="png",
+            dpi=110,
+            metadata={
+                "Software": f"beamcart {__version__}",
+                "Description": f"config sha256 {result.config_sha256}",
+            },
+        ),
+    )
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    _log(args, f"wrote {dest}")
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------------------- main
 _EXAMPLES = {
     "run": "beamcart run examples/set2.toml --out out/set2",
@@ -427,6 +486,7 @@ _EXAMPLES = {
     "reproduce": "beamcart reproduce --quick --out out/demo",
     "sweep": "beamcart sweep examples/sweep_gains.toml --out out/sweep --workers 2",
     "frequencies": "beamcart frequencies --m 1 --s 0.5 --omega-q 2.4 --omega-p 4.2 --n-modes 8",
+    "plot": "beamcart plot out/set2/response.nc --out set2.png",
 }
 
 COMMANDS: dict[
@@ -458,6 +518,7 @@ COMMANDS: dict[
         _add_frequencies,
         _cmd_frequencies,
     ),
+    "plot": ("re-draw a saved run (response.nc) as a PNG", _add_plot, _cmd_plot),
 }
 
 

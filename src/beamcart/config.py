@@ -27,7 +27,7 @@ from .control import CONTROLLERS, ConstantGains, InternalResonanceController
 from .fileio import digest
 from .integrate import SolverOptions
 from .motion import MOTIONS, Motion, Trapezoid, motion_from_dict
-from .params import Initial, Physical, System
+from .params import Initial, Physical, Scales, System
 from .result import run_record
 
 __all__ = ["PLANT_KEYS", "ConfigError", "RunConfig", "dump_toml", "load_config", "parse_config"]
@@ -158,7 +158,7 @@ class RunConfig:
         """
         from .simulate import simulate
 
-        return simulate(
+        r = simulate(
             self.plant_system,
             self.motion,
             self.initial,
@@ -167,6 +167,15 @@ class RunConfig:
             solver=self.solver,
             progress=progress,
         )
+        return r if self.scales is None else dataclasses.replace(r, scales=self.scales)
+
+    @property
+    def scales(self) -> Scales | None:
+        """The SI scales of eq. (2.1) for a config written in SI units (``[physical]``)."""
+        if not self.provenance:
+            return None
+        sc = self.provenance["scales"]
+        return Scales(length=sc["length_m"], time=sc["time_s"], mass=sc["mass_kg"])
 
     def check(self) -> None:
         """Everything :func:`beamcart.simulate` would check, without running.

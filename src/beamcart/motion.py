@@ -306,9 +306,18 @@ def from_callable(
     if isinstance(num, bool) or not isinstance(num, int) or num < 4:
         raise ValueError(f"num = {num!r} must be an integer >= 4")
     t = np.linspace(0.0, t_end, num)
-    s = np.asarray(fun(t), dtype=float)
+    try:
+        s = np.asarray(fun(t), dtype=float)
+    except Exception:  # a scalar-only function (e.g. math.sin): call it point by point
+        s = np.empty(0)
     if s.shape != t.shape:
-        s = np.array([float(fun(float(ti))) for ti in t])
+        try:
+            s = np.array([float(fun(float(ti))) for ti in t])
+        except Exception as exc:
+            raise ValueError(
+                f"the motion callable failed for t = {t[0]:g}..{t_end:g}: "
+                f"{type(exc).__name__}: {exc} (it must map a time to a position in [0, 1])"
+            ) from None
     if not np.all(np.isfinite(s)):
         raise ValueError("the motion callable returned non-finite positions")
     return Tabulated(t=tuple(t), s=tuple(s), bc=bc)

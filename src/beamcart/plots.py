@@ -38,15 +38,18 @@ def _figure(ax_in: Any, nrows: int, figsize: tuple[float, float]) -> tuple[Figur
 def response_plot(result: Result, ax: Any = None, title: str | None = None) -> Figure:
     """Time response, thesis Fig. 4.2 layout: (a) p, (b) q, (c) beam tip deflection."""
     fig, ax = _figure(ax, 3, (7.0, 6.5))
+    sc = getattr(result, "scales", None)  # an SI run: seconds and metres
+    ft, fl = (1.0, 1.0) if sc is None else (sc.time, sc.length)
+    unit = "" if sc is None else " [m]"
     for a, (sig, label) in zip(
         ax,
         ((result.p, "(a) p(t)"), (result.q, "(b) q(t)"), (result.tip, "(c) tip deflection v(1,t)")),
         strict=True,
     ):
-        a.plot(result.t, sig, lw=0.6, color="k")
-        a.set_ylabel(label)
+        a.plot(result.t * ft, sig * fl, lw=0.6, color="k")
+        a.set_ylabel(label + unit)
         a.grid(alpha=0.3)
-    ax[-1].set_xlabel("t (nondimensional)")
+    ax[-1].set_xlabel("t (nondimensional)" if sc is None else "t [s]")
     if title:
         ax[0].set_title(title)
     if not result.complete:

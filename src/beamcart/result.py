@@ -34,14 +34,14 @@ from .model import (
     D_UNDER,
 )
 from .motion import Motion
-from .params import Initial, System
+from .params import Initial, Scales, System
 from .version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
     from matplotlib.figure import Figure
 
-__all__ = ["Result", "SolverStats", "run_digest", "run_record"]
+__all__ = ["VARIABLES", "Result", "SolverStats", "load", "run_digest", "run_record"]
 
 
 def run_record(
@@ -154,6 +154,40 @@ class SolverStats:
         return dataclasses.asdict(self)
 
 
+#: The signals of a :class:`Result` by name: long name and how to get it (``Result.signal``).
+#: One table for ``to_xarray``, ``from_netcdf`` and the NetCDF variables.
+VARIABLES: dict[str, tuple[str, Any]] = {
+    "p": ("mass displacement along the beam, relative to the cart", lambda r: r.p),
+    "q": ("mass displacement across the beam, relative to the cart", lambda r: r.q),
+    "alpha": ("modal coordinates", lambda r: r.alpha),
+    "pdot": ("rate of p", lambda r: r.pdot),
+    "qdot": ("rate of q", lambda r: r.qdot),
+    "alphadot": ("modal rates", lambda r: r.alphadot),
+    "s": ("cart position", lambda r: r.s),
+    "sdot": ("cart speed", lambda r: r.sdot),
+    "tip": ("beam tip deflection v(1, t)", lambda r: r.tip),
+    "under_cart": ("beam deflection under the cart v(s(t), t)", lambda r: r.under_cart),
+    "energy": ("mechanical energy, cart frame, passive springs", lambda r: r.energy),
+    "energy_effective": (
+        "mechanical energy, springs at their controlled stiffness",
+        lambda r: r.energy_effective,
+    ),
+    "energy_beam": ("energy of the beam", lambda r: r.energy_parts["beam"]),
+    "energy_p": ("energy of the p motion (passive spring)", lambda r: r.energy_parts["p"]),
+    "energy_q": ("energy of the q motion (passive spring)", lambda r: r.energy_parts["q"]),
+    "energy_coupling": (
+        "kinetic coupling energy of mass and beam",
+        lambda r: r.energy_parts["coupling"],
+    ),
+    "power_drive": ("power the cart drive feeds into the energy", lambda r: r.power_drive),
+    "power_control": ("power the feedback feeds into the energy", lambda r: r.power_control),
+    "kp": ("position gain K_p", lambda r: r.gains["kp"]),
+    "kq": ("position gain K_q", lambda r: r.gains["kq"]),
+    "kdp": ("velocity gain K_dp", lambda r: r.gains["kdp"]),
+    "kdq": ("velocity gain K_dq", lambda r: r.gains["kdq"]),
+}
+
+
 @dataclass(frozen=True, eq=False)
 class Result:
     """Time response of one simulation.
@@ -177,6 +211,9 @@ class Result:
     config_sha256 : str
         Hash of the run's inputs (:func:`run_digest`), equal to ``RunConfig.digest()`` of the
         config that describes the same run.
+    scales : Scales or None
+        For a run described in SI units: the scales of eq. (2.1); summaries and figures then
+        also report seconds and metres, and the NetCDF file carries them.
     """
 
     t: np.ndarray
@@ -189,6 +226,7 @@ class Result:
     diag: np.ndarray = field(repr=False)
     options: SolverOptions = field(default_factory=SolverOptions)
     config_sha256: str = ""
+    scales: Scales | None = None
 
     # -- named signals -------------------------------------------------------------------
     @property
@@ -314,7 +352,7 @@ class Result:
                 return {"max_abs": float("nan"), "final": float("nan")}
             return {"max_abs": float(np.max(np.abs(x))), "final": float(x[-1])}
 
-        return {
+        out: dict[str, Any] = {
             "t_final": float(self.t[-1]) if self.t.size else 0.0,
             "samples": int(self.t.size),
             "p": amp(self.p),
@@ -323,6 +361,19 @@ class Result:
             "energy": amp(self.energy),
             "solver": self.stats.to_dict(),
         }
+        sc = self.scales
+        if sc is not None:  # the same in SI units
+            e_j = sc.mass * sc.length**2 / sc.time**2  # energy scale rho A l * l^2 / tau^2
+            out["si"] = {
+                "t_final_s": out["t_final"] * sc.time,
+                **{
+                    f"{k}_m": {kk: v * sc.length for kk, v in out[k].items()}
+                    for k in ("p", "q", "tip")
+                },
+                "energy_J": {kk: v * e_j for kk, v in out["energy"].items()},
+                "scales": {"length_m": sc.length, "time_s": sc.time, "mass_kg": sc.mass},
+            }
+        return out
 
     def attrs(self) -> dict[str, Any]:
         """Metadata recorded with every export: inputs as JSON, version, stats, hash.
@@ -342,43 +393,111 @@ class Result:
             "solver": json.dumps(self.stats.to_dict()),
             "complete": int(self.complete),
             **{f"system_{k}": v for k, v in self.system.to_dict().items()},
+            **(
+                {}
+                if self.scales is None
+                else {
+                    "scale_length_m": self.scales.length,
+                    "scale_time_s": self.scales.time,
+                    "scale_mass_kg": self.scales.mass,
+                }
+            ),
         }
 
     def to_xarray(self) -> xr.Dataset:
-        """All signals as an :class:`xarray.Dataset` on coordinate ``t`` (and ``mode``)."""
+        """All signals as an :class:`xarray.Dataset` on coordinate ``t`` (and ``mode``).
+
+        Every variable has ``long_name`` and ``units`` (``"1"``: nondimensional, eq. 2.1; the
+        global attributes carry the scales of an SI config, ``scale_time_s`` and
+        ``scale_length_m``, to convert back) and the file follows the CF conventions.
+
+        Returns
+        -------
+        xarray.Dataset
+        """
         import xarray as xr
 
-        dims = ("t",)
-        data = {
-            "p": (dims, self.p, {"long_name": "mass displacement along the beam"}),
-            "q": (dims, self.q, {"long_name": "mass displacement across the beam"}),
-            "pdot": (dims, self.pdot),
-            "qdot": (dims, self.qdot),
-            "alpha": (("t", "mode"), self.alpha, {"long_name": "modal coordinates"}),
-            "alphadot": (("t", "mode"), self.alphadot),
-            "s": (dims, self.s, {"long_name": "cart position"}),
-            "sdot": (dims, self.sdot, {"long_name": "cart speed"}),
-            "tip": (dims, self.tip, {"long_name": "beam tip deflection v(1,t)"}),
-            "under_cart": (dims, self.under_cart, {"long_name": "deflection under the cart"}),
-            "energy": (dims, self.energy, {"long_name": "mechanical energy (cart frame)"}),
-            "power_drive": (dims, self.power_drive),
-            "power_control": (dims, self.power_control),
-            "energy_effective": (
-                dims,
-                self.energy_effective,
-                {"long_name": "mechanical energy, springs at controlled stiffness"},
-            ),
-            "kp": (dims, self.gains["kp"], {"long_name": "position gain K_p"}),
-            "kq": (dims, self.gains["kq"], {"long_name": "position gain K_q"}),
-            "kdp": (dims, self.gains["kdp"], {"long_name": "velocity gain K_dp"}),
-            "kdq": (dims, self.gains["kdq"], {"long_name": "velocity gain K_dq"}),
+        data: dict[str, Any] = {}
+        for name, (long_name, _) in VARIABLES.items():
+            dims = ("t", "mode") if name in ("alpha", "alphadot") else ("t",)
+            data[name] = (dims, self.signal(name), {"long_name": long_name, "units": "1"})
+        coords = {
+            "t": ("t", self.t, {"long_name": "nondimensional time t / tau", "units": "1"}),
+            "mode": ("mode", np.arange(1, self.n_modes + 1), {"long_name": "Galerkin mode"}),
         }
-        for name, v in self.energy_parts.items():
-            data[f"energy_{name}"] = (dims, v)
-        return xr.Dataset(
-            data,
-            coords={"t": self.t, "mode": np.arange(1, self.n_modes + 1)},
-            attrs=self.attrs(),
+        return xr.Dataset(data, coords=coords, attrs={"Conventions": "CF-1.8", **self.attrs()})
+
+    def signal(self, name: str) -> np.ndarray:
+        """One of the signals of :data:`VARIABLES` by name.
+
+        Parameters
+        ----------
+        name : str
+            A key of :data:`VARIABLES` (e.g. ``"tip"``, ``"energy_q"``, ``"kdp"``).
+
+        Returns
+        -------
+        numpy.ndarray
+        """
+        if name not in VARIABLES:
+            raise ValueError(f"unknown signal {name!r} (one of {', '.join(VARIABLES)})")
+        return np.asarray(VARIABLES[name][1](self))
+
+    @classmethod
+    def from_netcdf(cls, path: str | Path) -> Result:
+        """Read a :class:`Result` written by :meth:`to_netcdf` (``beamcart run``'s response.nc).
+
+        Parameters
+        ----------
+        path : str or Path
+            A NetCDF file written by beamcart.
+
+        Returns
+        -------
+        Result
+            With the same samples, inputs, statistics and hash: :mod:`beamcart.metrics`,
+            :mod:`beamcart.spectral` and :meth:`plot` accept it.
+
+        Raises
+        ------
+        ValueError
+            If the file cannot be read or was not written by beamcart.
+        """
+        import xarray as xr
+
+        from .model import DIAG_COLUMNS
+        from .motion import motion_from_dict
+
+        try:
+            with xr.open_dataset(path, engine="h5netcdf") as ds:
+                ds.load()
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path}: cannot read as NetCDF ({exc})") from None
+        a = ds.attrs
+        if "beamcart_version" not in a or "system" not in a:
+            raise ValueError(f"{path}: not a beamcart response file (no beamcart attributes)")
+        y = np.column_stack([ds[v].values for v in ("p", "q", "alpha", "pdot", "qdot", "alphadot")])
+        diag = np.column_stack([ds[c].values for c in DIAG_COLUMNS])
+        return cls(
+            t=ds["t"].values,
+            y=y,
+            system=System(**json.loads(a["system"])),
+            motion=motion_from_dict(json.loads(a["motion"])),
+            initial=Initial(**json.loads(a["initial"])),
+            controller=json.loads(a["controller"]),
+            stats=SolverStats(**json.loads(a["solver"])),
+            diag=diag,
+            options=SolverOptions(**json.loads(a["solver_options"])),
+            config_sha256=str(a.get("config_sha256", "")),
+            scales=(
+                Scales(
+                    length=float(a["scale_length_m"]),
+                    time=float(a["scale_time_s"]),
+                    mass=float(a["scale_mass_kg"]),
+                )
+                if "scale_time_s" in a
+                else None
+            ),
         )
 
     def to_netcdf(self, path: str | Path, extra_attrs: dict[str, Any] | None = None) -> Path:
@@ -388,10 +507,26 @@ class Result:
         """
         ds = self.to_xarray()
         ds.attrs.update(extra_attrs or {})
-        return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+        enc = {v: {"zlib": True, "complevel": 4} for v in ds.data_vars}
+        return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=enc))
 
     def plot(self, **kwargs: Any) -> Figure:
         """Time response in the layout of the thesis's Fig. 4.2 (p, q, tip)."""
         from .plots import response_plot
 
         return response_plot(self, **kwargs)
+
+
+def load(path: str | Path) -> Result:
+    """Read a saved run (``response.nc``): :meth:`Result.from_netcdf`.
+
+    Parameters
+    ----------
+    path : str or Path
+        A NetCDF file written by beamcart.
+
+    Returns
+    -------
+    Result
+    """
+    return Result.from_netcdf(path)

@@ -161,7 +161,7 @@ def validate_inputs(
 
 
 def stiffest_rate(kernel: Kernel, t_end: float, sampled: bool = False) -> tuple[float, str]:
-    """The fastest rate of the linear dynamics an explicit method must resolve, and its source.
+    """Find the fastest rate of the linear dynamics an explicit method must resolve.
 
     Parameters
     ----------
