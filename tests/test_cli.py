@@ -239,3 +239,12 @@ def test_empty_config_is_refused_and_validate_lists_defaults(tmp_path, capsys):
     assert main(["validate", str(cfg)]) == 0
     err = capsys.readouterr().err
     assert "defaults used:" in err and "[solver] rtol = 1e-08" in err and "m = 0.5" not in err
+
+
+def test_quiet_and_verbose_work_before_the_command(tmp_path, capsys):
+    cfg = _write(tmp_path, EXAMPLE)
+    assert main(["-q", "validate", str(cfg)]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["validate", str(cfg), "-q"]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["-q", "validate", str(cfg), "-v"]) == 2

@@ -154,3 +154,21 @@ def test_runconfig_defaults_are_the_dataclass_defaults():
     cfg = RunConfig()
     assert cfg.solver == SolverOptions() and cfg.system == bc.System()
     assert cfg.t_end == cfg.motion.t_end
+
+
+def test_docs_config_md_is_generated_from_the_code():
+    """docs/config.md is `python -m beamcart.config`'s output: the reference cannot drift."""
+    from pathlib import Path
+
+    from beamcart.config import reference_markdown
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+    assert doc.read_text() == reference_markdown(), (
+        "docs/config.md is stale: run `python -m beamcart.config > docs/config.md`"
+    )
+    text = reference_markdown()
+    for section, keys in (("system", bc.System), ("solver", SolverOptions)):
+        import dataclasses
+
+        for f in dataclasses.fields(keys):
+            assert f"| `{f.name}` |" in text, (section, f.name)

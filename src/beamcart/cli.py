@@ -543,6 +543,11 @@ def build_parser() -> argparse.ArgumentParser:
     from .version import __version__
 
     parser.add_argument("--version", action="version", version=f"beamcart {__version__}")
+    top = parser.add_mutually_exclusive_group()
+    top.add_argument("-q", "--quiet", dest="g_quiet", action="store_true", help="print only errors")
+    top.add_argument(
+        "-v", "--verbose", dest="g_verbose", action="store_true", help="print more detail"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (help_, add, handler) in COMMANDS.items():
         p = sub.add_parser(
@@ -566,6 +571,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
+        return EXIT_USAGE
+    # -q/-v work before the command (beamcart -q run ...) and after it (beamcart run -q ...)
+    args.quiet = args.quiet or args.g_quiet
+    args.verbose = args.verbose or args.g_verbose
+    if args.quiet and args.verbose:
+        print("beamcart: error: --quiet and --verbose exclude each other", file=sys.stderr)
         return EXIT_USAGE
     try:
         return int(args.handler(args))

@@ -419,3 +419,119 @@ def dump_toml(d: dict[str, Any]) -> str:
         lines += [f"{k} = {val(v)}" for k, v in table.items()]
         lines.append("")
     return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------ key reference
+def _param_docs(cls: type) -> dict[str, str]:
+    """``name -> description`` from the numpydoc ``Parameters``/``Attributes`` of ``cls``."""
+    import inspect
+
+    doc = inspect.getdoc(cls) or ""
+    out: dict[str, str] = {}
+    lines = doc.splitlines()
+    inside = False
+    names: list[str] = []
+    for i, line in enumerate(lines):
+        nxt = lines[i + 1] if i + 1 < len(lines) else ""
+        if line.strip() in ("Parameters", "Attributes") and set(nxt.strip()) == {"-"}:
+            inside = True
+            continue
+        if not inside or set(line.strip()) == {"-"}:
+            continue
+        if line and not line.startswith(" "):
+            if " : " in line or line.strip().isidentifier() or "," in line:
+                names = [n.strip() for n in line.split(" : ")[0].split(",")]
+                for n in names:
+                    out[n] = ""
+                continue
+            inside = False
+            continue
+        for n in names:
+            out[n] = (out[n] + " " + line.strip()).strip()
+    return out
+
+
+def _si_unit(section: str, key: str) -> str:
+    if key in _TIME_KEYS.get(section, ()):
+        return "s"
+    if key in _LENGTH_KEYS.get(section, ()):
+        return "m"
+    if section == "controller" and key in ("kp", "kq"):
+        return "N/m"
+    if section == "controller" and key in ("kdp", "kdq"):
+        return "N s/m"
+    if section == "plant" and key == "m":
+        return "kg"
+    return ""
+
+
+def reference_markdown() -> str:
+    """The config-key reference (``docs/config.md``), generated from the dataclasses.
+
+    Every key of every section, its default and its meaning are read from the dataclass that
+    takes it (fields and numpydoc), so the reference cannot drift from the code;
+    ``tests/test_config.py`` checks that ``docs/config.md`` equals this text. Regenerate with
+    ``python -m beamcart.config > docs/config.md``.
+
+    Returns
+    -------
+    str
+        Markdown.
+    """
+    import dataclasses as dc
+
+    def rows(section: str, cls: type, keys: tuple[str, ...] | None = None) -> list[str]:
+        docs = _param_docs(cls)
+        out = ["| key | default | SI unit | meaning |", "|---|---|---|---|"]
+        for f in dc.fields(cls):
+            if not f.init or f.name == "model" or (keys is not None and f.name not in keys):
+                continue
+            if f.default is not dc.MISSING:
+                default = repr(f.default)
+            elif f.default_factory is not dc.MISSING:
+                default = "(computed)"
+            else:
+                default = "required"
+            meaning = " ".join(docs.get(f.name, "").split()).replace("|", "/")
+            unit = _si_unit(section, f.name)
+            out.append(f"| `{f.name}` | {default} | {unit} | {meaning} |")
+        return out
+
+    lines = [
+        "# Config reference",
+        "",
+        "Generated from the dataclasses by `python -m beamcart.config > docs/config.md`; "
+        "`tests/test_config.py` fails if this page and the code disagree. Every key is "
+        "optional unless marked required; unknown sections and keys are errors. A config needs "
+        "`[system]` (nondimensional, eq. 2.1) or `[physical]` (SI: then every key with an SI "
+        "unit below is read in that unit and converted).",
+        "",
+        "## [system]",
+        "",
+        *rows("system", System),
+        "",
+        "## [physical] (instead of [system])",
+        "",
+        *rows("physical", Physical),
+        "| `n_modes` | 4 |  | as in [system] |",
+        "| `formulation` | 'lagrangian' |  | as in [system] |",
+        "",
+        "## [plant]",
+        "",
+        "The simulated plant when it differs from the model in `[system]` that controllers "
+        "design from (e.g. an EI error). Only these keys:",
+        "",
+        *rows("plant", System, PLANT_KEYS),
+        "",
+    ]
+    for kind, cls in MOTIONS.items():
+        lines += [f'## [motion] kind = "{kind}"', "", *rows("motion", cls), ""]
+    lines += ["## [initial]", "", *rows("initial", Initial), ""]
+    for kind, cls in CONTROLLERS.items():
+        lines += [f'## [controller] kind = "{kind}"', "", *rows("controller", cls), ""]
+    lines += ["## [solver]", "", *rows("solver", SolverOptions)]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(reference_markdown(), end="")

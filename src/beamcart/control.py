@@ -243,6 +243,13 @@ class ConstantGains:
 
     ``omega_p^2 - kp`` and ``omega_q^2 - kq`` must stay positive (a negative effective
     stiffness makes the mass statically unstable); this is checked by :func:`beamcart.simulate`.
+
+    Parameters
+    ----------
+    kp, kq : float
+        Position gains: they lower the effective spring stiffnesses to ``omega^2 - K``.
+    kdp, kdq : float
+        Velocity gains (damping of p and q), >= 0 for damping.
     """
 
     kind: ClassVar[str] = "constant"

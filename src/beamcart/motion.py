@@ -148,6 +148,17 @@ class Trapezoid(Motion):
     rest at ``t3``; held at ``s1`` afterwards. The cruise speed is ``2 (s1 - s0) /
     (t3 + t2 - t1)``; the defaults (the thesis gives no numbers) give 1/300.
     ``t1 == t2`` is allowed (a triangular speed profile).
+
+    Parameters
+    ----------
+    s0, s1 : float
+        Start and end positions of the cart, in [0, 1] (units of l).
+    t1 : float
+        End of the acceleration, > 0.
+    t2 : float
+        Start of the deceleration, >= t1.
+    t3 : float
+        Arrival at s1 (at rest), > t2.
     """
 
     kind: ClassVar[str] = "trapezoid"
@@ -186,6 +197,13 @@ class ConstantDeceleration(Motion):
 
     The deceleration is ``a = 2 (s1 - s0) / T^2`` (Fig. 3.5). ``T`` from 7 to 407 gives the
     thesis's range of s'' from -0.0408 to -1.2074e-5 (Fig. 3.6).
+
+    Parameters
+    ----------
+    s0, s1 : float
+        Start and end positions of the cart, in [0, 1] (units of l).
+    T : float
+        Arrival time at s1 (at rest), > 0.
     """
 
     kind: ClassVar[str] = "constant_deceleration"
@@ -211,7 +229,13 @@ class ConstantDeceleration(Motion):
 
 @dataclass(frozen=True)
 class Stationary(Motion):
-    """The cart at rest at ``s`` for all time."""
+    """The cart at rest at ``s`` for all time.
+
+    Parameters
+    ----------
+    s : float
+        Cart position, in [0, 1] (units of l).
+    """
 
     kind: ClassVar[str] = "stationary"
 
