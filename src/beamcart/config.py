@@ -466,7 +466,7 @@ def _si_unit(section: str, key: str) -> str:
 
 
 def reference_markdown() -> str:
-    """The config-key reference (``docs/config.md``), generated from the dataclasses.
+    """Generate the config-key reference (``docs/config.md``) from the dataclasses.
 
     Every key of every section, its default and its meaning are read from the dataclass that
     takes it (fields and numpydoc), so the reference cannot drift from the code;
