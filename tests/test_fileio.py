@@ -189,3 +189,17 @@ def test_unwritable_parent_is_refused(tmp_path):
     ro.mkdir(mode=0o500)
     with pytest.raises(OutputError, match="not writable"):
         check_output_path(ro / "out", force=False)
+
+
+def test_stale_cleanup_removes_only_beamcart_temp_folders_of_dead_processes(tmp_path):
+    from beamcart.fileio import clean_stale
+
+    dead = 2**22 + 12345  # above the default pid_max: no such process
+    ours = tmp_path / f".out.tmp-{dead}-abcd1234"
+    old = tmp_path / f".other.tmp-{dead}-old"  # its destination 'other' is missing: keep it
+    user = tmp_path / f".mine.tmp-{dead}-notes"  # not a name beamcart gives
+    live = tmp_path / f".out.tmp-{os.getpid()}-zzzz9999"
+    for d in (ours, old, user, live):
+        d.mkdir()
+    assert clean_stale(tmp_path) == [ours]
+    assert old.exists() and user.exists() and live.exists()

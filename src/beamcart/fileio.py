@@ -24,6 +24,7 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
@@ -50,6 +51,8 @@ __all__ = [
 MARKERS = ("summary.json", "sweep.json", "tuning.nc")
 
 
+#: the names of beamcart's temporary folders (``tempfile.mkdtemp`` adds 8 characters)
+_TMP_NAME = re.compile(r"\..+\.tmp-(\d+)-(?:[a-z0-9_]{8}|old)")
 #: top-level folders that hold kernel pseudo-filesystems, never output
 _PSEUDO_FILESYSTEMS = ("proc", "sys", "dev")
 
@@ -451,17 +454,19 @@ def clean_stale(folder: Path) -> list[Path]:
     Returns
     -------
     list of Path
-        The folders removed. Only names beamcart gives its temporary folders
-        (``.<name>.tmp-<pid>-*``) are considered.
+        The folders removed. Only names beamcart gives its temporary folders are considered:
+        ``.<name>.tmp-<pid>-<8 characters of mkdtemp>`` and ``.<name>.tmp-<pid>-old``. Every
+        command that writes an output folder cleans its parent folder, whatever the name of the
+        folder it writes.
     """
     removed: list[Path] = []
     if not folder.is_dir():
         return removed
     for p in folder.glob(".*.tmp-*-*"):
-        try:
-            pid = int(p.name.rsplit(".tmp-", 1)[1].split("-", 1)[0])
-        except (IndexError, ValueError):
-            continue
+        m = _TMP_NAME.fullmatch(p.name)
+        if m is None:
+            continue  # not a name beamcart gives: leave it alone
+        pid = int(m.group(1))
         if not p.is_dir() or pid == os.getpid() or pid_alive(pid):
             continue  # in use
         if p.name.endswith("-old"):
