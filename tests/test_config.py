@@ -172,3 +172,9 @@ def test_docs_config_md_is_generated_from_the_code():
 
         for f in dataclasses.fields(keys):
             assert f"| `{f.name}` |" in text, (section, f.name)
+
+
+def test_si_config_errors_quote_the_value_as_written():
+    data = {"physical": dict(STEEL), "solver": {"sample_dt": -0.01}}
+    with pytest.raises(ConfigError, match=r"you wrote sample_dt = -0\.01 s"):
+        parse_config(data)

@@ -296,6 +296,21 @@ def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], di
     return out, prov
 
 
+def _in_si_units(msg: str, written: dict[str, Any], converted: dict[str, Any]) -> str:
+    """Add the value the user wrote, in SI, to a message about a converted key."""
+    for section, table in converted.items():
+        if section == "system" or not isinstance(table, dict):
+            continue
+        for key, value in table.items():
+            unit = _si_unit(section, key)
+            if unit and f"[{section}] {key} " in msg and key in written.get(section, {}):
+                return (
+                    f"{msg} (you wrote {key} = {written[section][key]!r} {unit}; that is "
+                    f"{value!r} in the nondimensional units of eq. 2.1)"
+                )
+    return msg
+
+
 def parse_config(data: dict[str, Any]) -> RunConfig:
     """Validate a config mapping (as read from TOML) and build the objects.
 
@@ -318,12 +333,15 @@ def parse_config(data: dict[str, Any]) -> RunConfig:
         raise ConfigError("a config must be a table")
     if "physical" in data:
         converted, prov = physical_to_nondimensional(data)
-        cfg = parse_config(
-            {
-                **converted,
-                **{k: v for k, v in data.items() if k not in converted and k != "physical"},
-            }
-        )
+        try:
+            cfg = parse_config(
+                {
+                    **converted,
+                    **{k: v for k, v in data.items() if k not in converted and k != "physical"},
+                }
+            )
+        except ConfigError as exc:
+            raise ConfigError(_in_si_units(str(exc), data, converted)) from None
         return dataclasses.replace(cfg, provenance=prov)
     if "system" not in data:
         raise ConfigError(
