@@ -344,12 +344,42 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (tcp://host:port)")
     p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=10.0,
+        help="seconds to wait for --scheduler to answer before giving up (default 10)",
+    )
+    p.add_argument(
         "--workers",
         type=int,
         default=os.cpu_count() or 2,
         help="worker processes for process/dask (default: CPU count)",
     )
     p.add_argument("--force", action="store_true", help="discard an existing sweep directory")
+
+
+def _check_scheduler(address: str, timeout: float) -> None:
+    """Refuse an unreachable Dask scheduler in ``timeout`` seconds, before anything is written."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not math.isfinite(timeout) or timeout <= 0:
+        raise UsageError(f"--scheduler-timeout = {timeout!r} must be a finite number > 0")
+    u = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        host, port = u.hostname, u.port
+    except ValueError:
+        host, port = None, None
+    if u.scheme not in ("tcp", "tls") or not host or port is None:
+        raise UsageError(f"--scheduler {address!r} must look like tcp://host:port")
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise UsageError(
+            f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
+            f"({exc.strerror or exc}); is it running? (--scheduler-timeout sets the wait)"
+        ) from None
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -362,6 +392,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.scheduler and args.executor != "dask":
         raise UsageError("--scheduler needs --executor dask")
+    if args.scheduler:
+        _check_scheduler(args.scheduler, args.scheduler_timeout)
     if isinstance(args.workers, int) and not 1 <= args.workers <= 1024:
         raise UsageError(f"--workers = {args.workers} must be in [1, 1024]")
     if args.executor == "dask":

@@ -16,42 +16,96 @@ worker writes ``runs/run_<index>_<hash>.json`` atomically, so a sweep that is ki
 runs in flight; the same command again skips every run whose file exists. At the end the rows are
 collected into ``table.nc`` (NetCDF, dimension ``run``) and ``table.csv``: the inputs (overridden
 fields) and the metrics (envelopes, settling times, energy) of each run. Wall-clock times stay in
-the per-run files, so an interrupted-and-resumed sweep gives exactly the same table.
+the per-run files, so an interrupted-and-resumed sweep gives exactly the same table. A missing
+number (a settling time never reached, a metric of a failed run) is NaN in ``table.nc`` and an
+empty field in ``table.csv``.
+
+**SI sweeps.** The base is the config *as written*: with ``base = "path.toml"`` the file's TOML
+tables (a relative path is taken from the spec's folder), not its converted form. When the base
+has a ``[physical]`` section every override is in its SI units (``controller.kdp`` in N s/m,
+``solver.t_end`` in s, ``plant.m`` in kg), ``physical.<field>`` keys can be swept and
+``system.<field>`` keys cannot (and the other way round for a nondimensional base). Each run's
+config is converted by :func:`beamcart.config.parse_config`, so its hash is that of
+``beamcart run`` on the same file. The table then also has ``nondim.<section>.<field>`` columns:
+the nondimensional value of every overridden field and of every field that differs between runs
+(e.g. ``nondim.system.m`` and the gains when ``physical.mass`` is swept).
+
+**Interruptions.** Ctrl-C (SIGINT) stops the runs in flight (they are not recorded), shuts the
+workers down and raises :class:`SweepInterrupted`; the finished runs' files stay and the same
+command resumes.
 """
 
 from __future__ import annotations
 
 import copy
+import csv
 import itertools
 import json
 import math
 import os
+import signal
+import threading
 import time
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, parse_config
+from .config import ConfigError, RunConfig, parse_config
 from .fileio import atomic_write, digest, write_text
 from .version import __version__
 
-__all__ = ["EXECUTORS", "Sweep", "load_sweep", "run_sweep"]
+__all__ = ["EXECUTORS", "Sweep", "SweepInterrupted", "load_sweep", "run_sweep"]
 
 EXECUTORS = ("serial", "process", "dask")
 MAX_RUNS = 1_000_000
+#: Prefix of the columns holding the nondimensional values of an SI sweep.
+NONDIM = "nondim."
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C (SIGINT); the finished runs are recorded, the rest are not.
+
+    Parameters
+    ----------
+    done : int
+        Runs whose record exists (finished before or during this call).
+    total : int
+        Runs of the sweep.
+    """
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"sweep interrupted ({done} of {total} runs done)")
+        self.done = done
+        self.total = total
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """A validated sweep: the base config dict and one override dict per run."""
+    """A validated sweep: the base config as written and one override dict per run.
+
+    Parameters
+    ----------
+    base : dict
+        The base run config as written (TOML tables; SI units if it has ``[physical]``).
+    runs : tuple of dict
+        Overrides (``"section.field": value``, in the base's units), one per run.
+    batch_size : int
+        Runs per task sent to a worker.
+    """
 
     base: dict[str, Any]
     runs: tuple[dict[str, Any], ...]
     batch_size: int = 4
+
+    @property
+    def physical(self) -> bool:
+        """Whether the base is in SI units (has a ``[physical]`` section)."""
+        return "physical" in self.base
 
     def configs(self) -> list[dict[str, Any]]:
         """Return the full config mapping of every run: the base with its overrides applied.
@@ -59,12 +113,14 @@ class Sweep:
         Returns
         -------
         list of dict
-            One per run, in run order; ``base`` is deep-copied, not modified.
+            One per run, in run order, in the units of the base (convert with
+            :func:`beamcart.config.parse_config`); ``base`` is deep-copied, not modified.
 
         Raises
         ------
         ConfigError
-            If an override key is not of the form ``"section.field"``.
+            If an override key is not of the form ``"section.field"``, or names ``system`` for
+            an SI base or ``physical`` for a nondimensional one.
         """
         return [_apply(self.base, ov) for ov in self.runs]
 
@@ -86,13 +142,32 @@ class Sweep:
         return names
 
 
+def _check_key(base: dict[str, Any], path: str) -> None:
+    """Refuse an override key that is malformed or in the wrong unit system for ``base``."""
+    section, _, key = path.partition(".")
+    if not key or "." in key:
+        raise ConfigError(f"sweep key {path!r} must be 'section.field' (e.g. 'system.m')")
+    if section == "system" and "physical" in base:
+        raise ConfigError(
+            f"sweep key {path!r}: the base is in SI units ([physical]); sweep "
+            f"'physical.<field>' (e.g. 'physical.mass') instead of [system] fields"
+        )
+    if section == "physical" and "physical" not in base:
+        raise ConfigError(
+            f"sweep key {path!r}: the base has no [physical] section (it is nondimensional); "
+            f"sweep 'system.<field>' instead"
+        )
+
+
 def _apply(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     cfg = copy.deepcopy(base)
     for path, value in overrides.items():
+        _check_key(base, path)
         section, _, key = path.partition(".")
-        if not key or "." in key:
-            raise ConfigError(f"sweep key {path!r} must be 'section.field' (e.g. 'system.m')")
-        cfg.setdefault(section, {})[key] = value
+        table = cfg.setdefault(section, {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"sweep key {path!r}: [{section}] of the base is not a table")
+        table[key] = value
     return cfg
 
 
@@ -102,7 +177,7 @@ def config_hash(cfg: dict[str, Any]) -> str:
     Parameters
     ----------
     cfg : dict
-        A run config mapping (already validated by :func:`load_sweep`).
+        A run config mapping as written (already validated by :func:`load_sweep`).
 
     Returns
     -------
@@ -111,8 +186,36 @@ def config_hash(cfg: dict[str, Any]) -> str:
     return parse_config(cfg).digest()
 
 
+def _read_base(spec: Path, name: str) -> dict[str, Any]:
+    """Read the run config a spec's ``base = "..."`` names, as written (no conversion)."""
+    file = Path(name) if Path(name).is_absolute() else spec.parent / name
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{spec}: base {file}: cannot read ({exc.strerror})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{spec}: base {file}: malformed TOML ({exc})") from None
+    return data
+
+
 def load_sweep(path: str | Path) -> Sweep:
-    """Read and validate a sweep spec; every run's config is validated before anything runs."""
+    """Read and validate a sweep spec; every run's config is validated before anything runs.
+
+    Parameters
+    ----------
+    path : str or Path
+        The spec (TOML): ``base`` (inline tables or the path of a run config, relative to the
+        spec's folder), ``[grid]`` or ``[[runs]]``, optional ``[sweep]``.
+
+    Returns
+    -------
+    Sweep
+
+    Raises
+    ------
+    ConfigError
+        One line naming the spec, and the run and field at fault.
+    """
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -127,11 +230,7 @@ def load_sweep(path: str | Path) -> Sweep:
         )
     base = data.get("base", {})
     if isinstance(base, str):
-        from .config import load_config
-
-        base = load_config(
-            (path.parent / base) if not Path(base).is_absolute() else Path(base)
-        ).to_dict()
+        base = _read_base(path, base)
     elif not isinstance(base, dict):
         raise ConfigError(f"{path}: base must be a table or the path of a run config")
     grid = data.get("grid")
@@ -156,6 +255,8 @@ def load_sweep(path: str | Path) -> Sweep:
             raise ConfigError(f"{path}: [[runs]] must be a list of tables of overrides")
         runs = tuple(dict(r) for r in listed)
     opts = data.get("sweep", {})
+    if not isinstance(opts, dict):
+        raise ConfigError(f"{path}: [sweep] must be a table (allowed key: batch_size)")
     bad = sorted(set(opts) - {"batch_size"})
     if bad:
         raise ConfigError(f"{path}: [sweep] unknown key {bad[0]!r} (allowed: batch_size)")
@@ -165,6 +266,11 @@ def load_sweep(path: str | Path) -> Sweep:
             f"{path}: [sweep] batch_size = {batch!r} must be an integer in [1, 10000]"
         )
     sweep = Sweep(base=base, runs=runs, batch_size=batch)
+    for key in sweep.input_names:
+        try:
+            _check_key(base, key)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
     for i, cfg in enumerate(sweep.configs()):
         try:
             parse_config(cfg)
@@ -175,6 +281,57 @@ def load_sweep(path: str | Path) -> Sweep:
 
 def _describe(ov: dict[str, Any]) -> str:
     return ", ".join(f"{k} = {v!r}" for k, v in ov.items()) or "base"
+
+
+# ------------------------------------------------------------------------- interruption
+# SIGINT in a process running sweep code sets _STOP: the run in flight is then not recorded
+# (simulate() turns Ctrl-C into an incomplete result, which must not count as a finished run).
+_STOP = threading.Event()
+_IN_BATCH = False  # a worker raises KeyboardInterrupt only while it runs a batch
+_INTERRUPTED_MESSAGE = "interrupted by the user"  # simulate's message (for workers without _STOP)
+
+
+def _main_sigint(signum: int, frame: Any) -> None:
+    """SIGINT in the process that runs the sweep: stop once; repeats are ignored while it stops."""
+    if not _STOP.is_set():
+        _STOP.set()
+        raise KeyboardInterrupt
+
+
+def _worker_sigint(signum: int, frame: Any) -> None:
+    """SIGINT in a process-pool worker: stop the batch in flight, never the worker's own loop."""
+    first = not _STOP.is_set()
+    _STOP.set()
+    if first and _IN_BATCH:
+        raise KeyboardInterrupt
+
+
+def _init_worker(stop: Any) -> None:
+    """Process-pool initializer: install the SIGINT handler and relay the sweep's stop event."""
+    signal.signal(signal.SIGINT, _worker_sigint)
+
+    def relay() -> None:
+        stop.wait()
+        os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread, between chunks
+
+    threading.Thread(target=relay, name="beamcart-sweep-stop", daemon=True).start()
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextmanager
+def _sigint(handler: Any) -> Iterator[None]:
+    """Install ``handler`` for SIGINT (main thread only; elsewhere SIGINT cannot arrive)."""
+    if not _in_main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 # ------------------------------------------------------------------------------ running
@@ -196,7 +353,10 @@ def _flatten_metrics(m: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_one(index: int, cfg_dict: dict[str, Any], runs_dir: str) -> dict[str, Any]:
-    """Simulate one config and record it (worker side); returns the record."""
+    """Simulate one config and record it (worker side); returns the record.
+
+    An interrupted run (SIGINT) raises KeyboardInterrupt and writes nothing.
+    """
     from . import metrics
 
     t0 = time.perf_counter()
@@ -214,9 +374,15 @@ def _run_one(index: int, cfg_dict: dict[str, Any], runs_dir: str) -> dict[str, A
         )
     except Exception as exc:  # a failing run is recorded, not fatal for the sweep
         row = {"complete": False, "message": f"{type(exc).__name__}: {exc}"}
+    if _STOP.is_set() or (
+        not row["complete"] and str(row["message"]).startswith(_INTERRUPTED_MESSAGE)
+    ):
+        raise KeyboardInterrupt  # stopped by Ctrl-C: not a result, the run is redone on resume
     record = {
         "index": index,
         "config_sha256": sha,
+        "config": cfg.to_dict(),
+        **({"physical_units": cfg.provenance} if cfg.provenance else {}),
         "row": row,
         "wall_time_s": time.perf_counter() - t0,
         "pid": os.getpid(),
@@ -227,7 +393,17 @@ def _run_one(index: int, cfg_dict: dict[str, Any], runs_dir: str) -> dict[str, A
 
 
 def _run_batch(batch: list[tuple[int, dict[str, Any]]], runs_dir: str) -> list[dict[str, Any]]:
-    return [_run_one(i, c, runs_dir) for i, c in batch]
+    global _IN_BATCH
+    _IN_BATCH = True
+    try:
+        out = []
+        for i, c in batch:
+            if _STOP.is_set():
+                raise KeyboardInterrupt
+            out.append(_run_one(i, c, runs_dir))
+        return out
+    finally:
+        _IN_BATCH = False
 
 
 def _batches(items: list[Any], size: int) -> list[list[Any]]:
@@ -254,11 +430,23 @@ def _execute(
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         ctx = mp.get_context("spawn")  # no fork of a process holding threads/numba state
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        stop = ctx.Event()
+        # workers start with SIGINT ignored (inherited through exec) until _init_worker installs
+        # their handler: a Ctrl-C while they import prints no traceback
+        with _sigint(signal.SIG_IGN):
+            pool = ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(stop,)
+            )
             futs = [pool.submit(_run_batch, b, str(runs_dir)) for b in batches]
+        try:
             for f in as_completed(futs):
                 for rec in f.result():
                     on_done(rec)
+            pool.shutdown(wait=True)
+        except BaseException:  # Ctrl-C (or a worker's error): stop quietly, then re-raise
+            stop.set()  # the runs in flight stop at their next chunk, unrecorded
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
         return
     if executor == "dask":
         from dask.distributed import Client, LocalCluster
@@ -272,6 +460,7 @@ def _execute(
                 n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
             )
             client = Client(cluster)
+        dfuts = []
         try:
             dfuts = client.map(_run_batch, batches, runs_dir=str(runs_dir), pure=False)
             for f in das_completed(dfuts):
@@ -280,6 +469,9 @@ def _execute(
                     if not path.exists():  # a remote worker without our filesystem
                         write_text(path, json.dumps(rec, allow_nan=True))
                     on_done(rec)
+        except BaseException:
+            client.cancel(dfuts)
+            raise
         finally:
             client.close()
             if cluster is not None:
@@ -288,15 +480,61 @@ def _execute(
     raise ValueError(f"executor = {executor!r} is not one of {', '.join(EXECUTORS)}")
 
 
-def _collect(sweep: Sweep, runs_dir: Path) -> list[dict[str, Any]]:
+def _nondim_names(sweep: Sweep, parsed: list[RunConfig]) -> list[str]:
+    """Nondimensional fields an SI sweep's table shows: the overridden ones and all that vary."""
+    if not sweep.physical:
+        return []
+    dicts = [p.to_dict() for p in parsed]
+    names = []
+    for section in dict.fromkeys(s for d in dicts for s in d):
+        for key in dict.fromkeys(k for d in dicts for k in d.get(section, {})):
+            vals = [d.get(section, {}).get(key) for d in dicts]
+            if f"{section}.{key}" in sweep.input_names or any(v != vals[0] for v in vals):
+                names.append(f"{section}.{key}")
+    return names
+
+
+def _collect(
+    sweep: Sweep, parsed: list[RunConfig], hashes: list[str], runs_dir: Path
+) -> list[dict[str, Any]]:
+    nondim = _nondim_names(sweep, parsed)
     rows = []
-    for i, cfg in enumerate(sweep.configs()):
-        path = _run_file(runs_dir, i, config_hash(cfg))
-        rec = json.loads(path.read_text())
+    for i, (cfg, sha) in enumerate(zip(parsed, hashes, strict=True)):
+        rec = json.loads(_run_file(runs_dir, i, sha).read_text())
+        d = cfg.to_dict()
+        values = {}
+        for name in nondim:
+            section, _, key = name.partition(".")
+            values[NONDIM + name] = d.get(section, {}).get(key)
         rows.append(
-            {"run": i, **{k: sweep.runs[i].get(k) for k in sweep.input_names}, **rec["row"]}
+            {
+                "run": i,
+                **{k: sweep.runs[i].get(k) for k in sweep.input_names},
+                **values,
+                **rec["row"],
+            }
         )
     return rows
+
+
+def _column(vals: list[Any]) -> tuple[np.ndarray, dict[str, Any]]:
+    """One table column as an array and its NetCDF encoding.
+
+    Booleans only when every value is a real bool; numbers (with None as NaN) as float64 with
+    ``_FillValue = NaN``; anything else as strings (None as "").
+    """
+    if all(isinstance(v, bool | np.bool_) for v in vals):
+        return np.array([bool(v) for v in vals]), {}
+    if all(v is None or isinstance(v, int | float | np.integer | np.floating) for v in vals):
+        arr = np.array([np.nan if v is None else float(v) for v in vals], dtype=np.float64)
+        return arr, {"_FillValue": np.nan}
+    return np.array(["" if v is None else str(v) for v in vals], dtype=object), {}
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    return v
 
 
 def _write_table(rows: list[dict[str, Any]], out: Path) -> None:
@@ -306,24 +544,27 @@ def _write_table(rows: list[dict[str, Any]], out: Path) -> None:
     for r in rows:
         names += [k for k in r if k not in names]
     data = {}
+    encoding = {}
     for k in names:
         if k == "run":
             continue
-        vals = [r.get(k) for r in rows]
-        if all(isinstance(v, bool) or v is None for v in vals):
-            arr = np.array([bool(v) for v in vals])
-        elif all(isinstance(v, int | float) or v is None for v in vals):
-            arr = np.array([np.nan if v is None else float(v) for v in vals])
-        else:
-            arr = np.array(["" if v is None else str(v) for v in vals], dtype=object)
-        data[k.replace(".", "__")] = (("run",), arr, {"name": k})
+        arr, enc = _column([r.get(k) for r in rows])
+        var = k.replace(".", "__")
+        data[var] = (("run",), arr, {"name": k})
+        if enc:
+            encoding[var] = enc
     ds = xr.Dataset(data, coords={"run": np.arange(len(rows))})
-    atomic_write(out / "table.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
-    header = ",".join(n for n in names)
-    lines = [header] + [
-        ",".join("" if r.get(k) is None else str(r.get(k)) for k in names) for r in rows
-    ]
-    atomic_write(out / "table.csv", lambda tmp: tmp.write_text("\n".join(lines) + "\n"))
+    atomic_write(
+        out / "table.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
+    )
+
+    def write_csv(tmp: Path) -> None:
+        with tmp.open("w", encoding="utf-8", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")  # quotes fields with , " or newlines
+            w.writerow(names)
+            w.writerows([_csv_value(r.get(k)) for k in names] for r in rows)
+
+    atomic_write(out / "table.csv", write_csv)
 
 
 def run_sweep(
@@ -335,17 +576,51 @@ def run_sweep(
     progress: bool = False,
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) a sweep into ``out_dir``; returns counts and the table paths."""
+    """Run (or resume) a sweep into ``out_dir``; returns counts and the table paths.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        From :func:`load_sweep`.
+    out_dir : str or Path
+        Sweep folder: ``sweep.json``, ``runs/``, ``table.nc``, ``table.csv``. Runs whose record
+        exists there are skipped.
+    executor : {"serial", "process", "dask"}
+        Where the runs execute.
+    workers : int
+        Worker processes for ``process`` and ``dask``.
+    scheduler : str, optional
+        Address of an existing Dask scheduler.
+    progress : bool
+        Show a progress bar.
+    log : callable, optional
+        Receives one-line progress messages.
+
+    Returns
+    -------
+    dict
+        ``runs``, ``ran``, ``skipped``, ``failed`` (incomplete runs of this call),
+        ``wall_time_s`` and ``table`` (path of ``table.nc``).
+
+    Raises
+    ------
+    ValueError
+        For a bad executor or worker count, or an ``out_dir`` holding a different sweep.
+    SweepInterrupted
+        On Ctrl-C (SIGINT): the runs in flight are dropped, the finished ones stay recorded and
+        no table is written.
+    """
     if executor not in EXECUTORS:
         raise ValueError(f"executor = {executor!r} is not one of {', '.join(EXECUTORS)}")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024:
         raise ValueError(f"workers = {workers!r} must be an integer in [1, 1024]")
     say = log or (lambda _m: None)
     out = Path(out_dir)
-    runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    spec_file = out / "sweep.json"
     spec_sha = sweep.digest()
+    configs = sweep.configs()
+    parsed = [parse_config(c) for c in configs]
+    hashes = [p.digest() for p in parsed]
+    spec_file = out / "sweep.json"
     if spec_file.exists():
         old = json.loads(spec_file.read_text())
         if old.get("sha256") != spec_sha:
@@ -353,7 +628,9 @@ def run_sweep(
                 f"{out} holds a different sweep (spec hash {old.get('sha256', '?')[:12]}"
                 f" != {spec_sha[:12]}); use another --out or --force"
             )
-    else:
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    if not spec_file.exists():
         text = json.dumps(
             {
                 "sha256": spec_sha,
@@ -365,9 +642,14 @@ def run_sweep(
             indent=1,
         )
         atomic_write(spec_file, lambda tmp: tmp.write_text(text))
-    configs = sweep.configs()
+
+    def n_done() -> int:
+        return sum(_run_file(runs_dir, i, h).exists() for i, h in enumerate(hashes))
+
     todo = [
-        (i, c) for i, c in enumerate(configs) if not _run_file(runs_dir, i, config_hash(c)).exists()
+        (i, c)
+        for i, (c, h) in enumerate(zip(configs, hashes, strict=True))
+        if not _run_file(runs_dir, i, h).exists()
     ]
     done0 = len(configs) - len(todo)
     say(
@@ -388,14 +670,21 @@ def run_sweep(
             bar.update(1)
 
     t0 = time.perf_counter()
-    try:
-        if todo:
-            _execute(todo, runs_dir, executor, workers, sweep.batch_size, scheduler, on_done)
-    finally:
-        if bar is not None:
-            bar.close()
-    rows = _collect(sweep, runs_dir)
-    _write_table(rows, out)
+    _STOP.clear()
+    with _sigint(_main_sigint):
+        try:
+            try:
+                if todo:
+                    _execute(
+                        todo, runs_dir, executor, workers, sweep.batch_size, scheduler, on_done
+                    )
+            finally:
+                if bar is not None:
+                    bar.close()
+            rows = _collect(sweep, parsed, hashes, runs_dir)
+            _write_table(rows, out)
+        except KeyboardInterrupt:
+            raise SweepInterrupted(n_done(), len(configs)) from None
     return {
         "runs": len(configs),
         "ran": len(todo),
