@@ -248,3 +248,23 @@ def test_quiet_and_verbose_work_before_the_command(tmp_path, capsys):
     assert main(["validate", str(cfg), "-q"]) == 0
     assert capsys.readouterr().err == ""
     assert main(["-q", "validate", str(cfg), "-v"]) == 2
+
+
+def test_every_netcdf_file_is_cf_with_version_and_hash(tmp_path):
+    import xarray as xr
+
+    out = tmp_path / "tune"
+    assert main(["tune", "--m", "1", "--profile", "trapezoid", "--dt", "20", "--out", str(out),
+                 "-q"]) == 0  # fmt: skip
+    spec = tmp_path / "s.toml"
+    cfg = _write(tmp_path, EXAMPLE)
+    spec.write_text(f'base = "{cfg.name}"\n[grid]\n"controller.kdq" = [0.0, 0.2]\n')
+    sw = tmp_path / "sw"
+    assert main(["sweep", str(spec), "--out", str(sw), "--executor", "serial", "-q"]) == 0
+    for path in (out / "tuning.nc", sw / "table.nc"):
+        with xr.open_dataset(path, engine="h5netcdf") as ds:
+            assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["beamcart_version"]
+            assert len(ds.attrs.get("config_sha256", ds.attrs.get("sweep_sha256", ""))) == 64
+            for v in ds.data_vars:
+                if ds[v].dtype.kind == "f":
+                    assert ds[v].attrs.get("units") and ds[v].attrs.get("long_name"), (path, v)

@@ -244,7 +244,15 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         try:
             curve.to_csv(out.path("tuning.csv"))
             ds = curve.to_xarray()
-            atomic_write(out.path("tuning.nc"), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+            from .fileio import digest
+
+            inputs = {"system": system.to_dict(), "model": args.model, "dt": args.dt}
+            ds.attrs.update(inputs=json.dumps(inputs), config_sha256=digest(inputs))
+            enc = {v: {"zlib": True, "complevel": 4} for v in ds.data_vars}
+            atomic_write(
+                out.path("tuning.nc"),
+                lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=enc),
+            )
             fig = curve.plot(coord="s", title=f"tuning curve, m = {args.m:g} ({args.model})")
             fig.savefig(out.path("tuning.png"), dpi=110)
             dest = out.commit()

@@ -469,6 +469,38 @@ def _param_docs(cls: type) -> dict[str, str]:
     return out
 
 
+#: SI units of the keys of ``[physical]``
+PHYSICAL_UNITS = {
+    "length": "m",
+    "area": "m2",
+    "density": "kg m-3",
+    "inertia": "m4",
+    "modulus": "Pa",
+    "mass": "kg",
+    "k_p": "N m-1",
+    "k_q": "N m-1",
+    "p_e": "m",
+    "q_e": "m",
+}
+
+
+def si_unit(section: str, key: str) -> str:
+    """Return the SI unit a key is read in when the config has ``[physical]`` ('' if none).
+
+    Parameters
+    ----------
+    section, key : str
+        E.g. ``"solver", "t_end"`` (-> ``"s"``).
+
+    Returns
+    -------
+    str
+    """
+    if section == "physical":
+        return PHYSICAL_UNITS.get(key, "")
+    return _si_unit(section, key)
+
+
 def _si_unit(section: str, key: str) -> str:
     if key in _TIME_KEYS.get(section, ()):
         return "s"

@@ -537,7 +537,22 @@ def _csv_value(v: Any) -> Any:
     return v
 
 
-def _write_table(rows: list[dict[str, Any]], out: Path) -> None:
+def _long_name_and_units(name: str, si: bool) -> dict[str, str]:
+    """CF attributes of a table column: inputs in the base's units, metrics nondimensional."""
+    from .config import si_unit
+
+    section, _, key = name.partition(".")
+    if section in ("system", "physical", "plant", "motion", "initial", "controller", "solver"):
+        unit = si_unit(section, key) if si else ""
+        return {"long_name": f"input {name}", "units": unit or "1"}
+    if name.startswith("nondim."):
+        return {"long_name": f"input {name[7:]}, nondimensional (eq. 2.1)", "units": "1"}
+    return {"long_name": name.replace("_", " "), "units": "1"}
+
+
+def _write_table(
+    rows: list[dict[str, Any]], out: Path, attrs: dict[str, Any] | None = None, si: bool = False
+) -> None:
     import xarray as xr
 
     names: list[str] = []
@@ -550,10 +565,18 @@ def _write_table(rows: list[dict[str, Any]], out: Path) -> None:
             continue
         arr, enc = _column([r.get(k) for r in rows])
         var = k.replace(".", "__")
-        data[var] = (("run",), arr, {"name": k})
+        meta = {"name": k}
+        if arr.dtype != object:
+            meta.update(_long_name_and_units(k, si))
+            enc = {**enc, "zlib": True, "complevel": 4}
+        data[var] = (("run",), arr, meta)
         if enc:
             encoding[var] = enc
-    ds = xr.Dataset(data, coords={"run": np.arange(len(rows))})
+    ds = xr.Dataset(
+        data,
+        coords={"run": ("run", np.arange(len(rows)), {"long_name": "run index"})},
+        attrs={"Conventions": "CF-1.8", "beamcart_version": __version__, **(attrs or {})},
+    )
     atomic_write(
         out / "table.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
     )
@@ -682,7 +705,7 @@ def run_sweep(
                 if bar is not None:
                     bar.close()
             rows = _collect(sweep, parsed, hashes, runs_dir)
-            _write_table(rows, out)
+            _write_table(rows, out, {"sweep_sha256": spec_sha}, si=sweep.physical)
         except KeyboardInterrupt:
             raise SweepInterrupted(n_done(), len(configs)) from None
     return {

@@ -264,12 +264,29 @@ class TuningCurve:
         import xarray as xr
 
         names = ("s", "sdot", "sddot", "m", "omega_q", "omega_p", "omega2", "omega3")
-        data = {k: ((self.coord,), getattr(self, k)) for k in names if k != self.coord}
-        data["sigma"] = ((self.coord,), self.sigma)
+        long = {
+            "t": "time",
+            "s": "cart position",
+            "sdot": "cart speed",
+            "sddot": "cart acceleration",
+            "m": "mass ratio",
+            "omega_q": "tuned q-spring frequency omega_q*",
+            "omega_p": "tuned p-spring frequency omega_p = 2 Omega_3",
+            "omega2": "linear frequency Omega_2",
+            "omega3": "linear frequency Omega_3",
+            "sigma": "detuning sigma = Omega_2 - Omega_3",
+        }
+        data = {
+            k: ((self.coord,), getattr(self, k), {"long_name": long[k], "units": "1"})
+            for k in names
+            if k != self.coord
+        }
+        data["sigma"] = ((self.coord,), self.sigma, {"long_name": long["sigma"], "units": "1"})
         from .version import __version__
 
         attrs = {"model": self.model, "beamcart_version": __version__, "Conventions": "CF-1.8"}
-        return xr.Dataset(data, coords={self.coord: self.x}, attrs=attrs)
+        coord_attrs = {"long_name": long.get(self.coord, self.coord), "units": "1"}
+        return xr.Dataset(data, coords={self.coord: (self.coord, self.x, coord_attrs)}, attrs=attrs)
 
     def to_csv(self, path: Any) -> None:
         """Write the curve as CSV: ``coord``, the other fields and ``sigma``, one row per point.
