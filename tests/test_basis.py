@@ -138,7 +138,7 @@ def test_tabulated_basis_reproduces_values_and_two_derivatives():
     b = cantilever(16)
     tab = tabulate(FlippedCantilever(16))  # default: 1024 pieces
     x = np.random.default_rng(1).uniform(0, 1, 2000)
-    # measured (docs/model.md): 1.9e-13, 1.6e-11, 2.1e-9 relative to each mode's largest
+    # measured (docs/validation.md section 10): 1.9e-13, 1.6e-11, 2.1e-9 relative to the largest
     # value; the curvature is limited by rounding (it does not fall with more pieces), the
     # values and slopes by the h^6 and h^5 interpolation error
     for d, bound in ((0, 1e-12), (1, 1e-10), (2, 1e-8)):

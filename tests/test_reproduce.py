@@ -106,3 +106,81 @@ def test_example_configs_match_the_reproduced_cases():
         ref = case.config(cfg.solver)
         assert cfg.to_dict() == ref.to_dict(), case.name
     assert {p.stem for p in root.glob("set*.toml")} >= {"set1", "set2", "set3", "set4"}
+
+
+@pytest.mark.system
+def test_summary_states_thresholds_floors_and_honest_labels(repro):
+    # issue #10, items 7, 9, 10
+    s = json.loads((repro / "summary.json").read_text())
+    for name in ("set1", "set2", "set3", "set4"):
+        sp = s["cases"][name]["spectral"]
+        lo, hi = sp["omega3_range"]
+        assert hi - lo > sp["psd_resolution"] and sp["harmonic_lines"] is False
+        assert sp["peak_threshold"] == 1e-6
+        for peaks in sp["peaks"].values():
+            assert peaks and all(p["relative_power"] >= sp["peak_threshold"] for p in peaks)
+            assert all(p["multiple"] is None and p["parity"] is None for p in peaks)
+        cap = s["captions"][CASE_FIGS[name]]
+        assert "No harmonic lines" in cap and "dotted" not in cap
+    for form in ("lagrangian", "thesis"):
+        sup = s["suppression"][form]
+        at400 = sup["tip_envelope"]["400"]
+        assert at400["tuned"] < sup["noise_floor"] and at400["at_noise_floor"]
+        assert sup["tip_envelope_ratio_t400"] is None and at400["lower_bound"] > 1e8
+        assert not sup["tip_envelope"]["200"]["at_noise_floor"]
+    set2 = s["cases"]["set2"]
+    assert set2["energy"]["final_over_initial"] < 1e-12  # residual vibration: gone
+    assert set2["energy_total_effective"]["final_over_initial"] > 1e-9  # the static offset
+    assert set2["tip"]["envelope_below_noise_floor"] == ["400"]
+    html = (repro / "report.html").read_text()
+    assert "below the noise floor" in html and "E_vib(400)/E_vib(0)" in html
+
+
+CASE_FIGS = {"set1": "fig4_4", "set3": "fig4_12", "set2": "fig4_17", "set4": "fig4_22"}
+
+
+def test_report_gives_only_a_bound_for_a_ratio_at_the_noise_floor():
+    from beamcart.report import _suppression_table
+
+    def cmp(tuned, detuned, floor=1e-10):
+        low = tuned < floor
+        return {
+            "tuned": tuned,
+            "detuned": detuned,
+            "noise_floor": floor,
+            "at_noise_floor": low,
+            "ratio": None if low else detuned / tuned,
+            "lower_bound": detuned / floor if low else None,
+        }
+
+    summary = {
+        "suppression": {
+            "lagrangian": {
+                "tip_envelope": {"200": cmp(9.07e-6, 0.0888), "400": cmp(1.0e-11, 0.067)},
+                "noise_floor": 1e-10,
+                "settling_time_tuned": 119.6,
+                "settling_time_detuned": None,
+            }
+        }
+    }
+    html = _suppression_table(summary)
+    assert "9.79e+03" in html  # above the floor: the ratio
+    assert "6.7e+09" not in html  # at the floor: never the raw ratio...
+    assert "&ge;&nbsp;6.7e+08" in html and "noise floor 1e-10" in html  # ...only the bound
+
+
+def test_psd_caption_names_the_markings_drawn():
+    from beamcart.reproduce import CASES, _psd_caption
+
+    sp = {
+        "omega3_range": [0.65, 3.52],
+        "psd_segments": 3,
+        "psd_nperseg": 32768,
+        "psd_resolution": 0.036,
+        "harmonic_lines": False,
+        "beam_bands": [[22.03, 22.40], [61.70, 61.90]],
+    }
+    cap = _psd_caption(CASES[1], sp)
+    assert "No harmonic lines" in cap and "dotted" not in cap and "mode 2 22.03-22.40" in cap
+    cap = _psd_caption(CASES[1], {**sp, "harmonic_lines": True})
+    assert "odd dotted, even dashed" in cap

@@ -87,3 +87,41 @@ def test_peak_labels_and_harmonic_fractions():
         sg = spectrogram(t, x, nperseg=2048)
         hf = harmonic_fractions(sg, np.full(sg.t.size, w3))
         assert abs(hf["record_even_fraction"] - expect) < 1e-3
+
+
+def test_peaks_below_the_relative_threshold_are_not_listed():
+    # issue #10, item 9: summary.json listed "peaks" at 1e-30 of the largest
+    from beamcart.spectral import PEAK_THRESHOLD
+
+    dt = 0.01
+    t = np.arange(0, 300, dt)
+    x = np.sin(2.3 * t) + 1e-5 * np.sin(9.1 * t)  # the weak line has 1e-10 of the power
+    sp = psd(t, x, nperseg=8192)
+    assert PEAK_THRESHOLD == 1e-6
+    strong = label_peaks(sp, count=12)
+    assert len(strong) >= 1 and all(p["relative_power"] >= PEAK_THRESHOLD for p in strong)
+    assert all(abs(p["omega"] - 9.1) > 0.5 for p in strong)
+    weak = label_peaks(sp, count=12, threshold=0.0)
+    assert any(abs(p["omega"] - 9.1) < 2 * sp.resolution for p in weak)
+
+
+def test_harmonic_labels_only_with_an_omega3_and_within_resolution():
+    from beamcart.spectral import within_resolution
+
+    dt, w3 = 0.01, 1.5
+    t = np.arange(0, 300, dt)
+    sp = psd(t, np.sin(2 * w3 * t), nperseg=8192)
+    (peak,) = label_peaks(sp, count=1)
+    assert peak["multiple"] is None and peak["parity"] is None and peak["offset"] is None
+    # a record over which Omega_3 sweeps 3.5 -> 0.65 must not be labelled from its mean
+    assert not within_resolution(np.linspace(3.5, 0.65, 50), sp.resolution)
+    assert within_resolution(np.full(50, w3) + 0.2 * sp.resolution, sp.resolution)
+
+
+def test_peaks_are_matched_to_the_band_a_beam_mode_sweeps():
+    dt = 0.01
+    t = np.arange(0, 300, dt)
+    sp = psd(t, np.sin(22.2 * t) + np.sin(40.0 * t), nperseg=8192)
+    labels = label_peaks(sp, beam=np.array([[22.0, 22.4], [61.7, 61.9]]), count=4)
+    by = {round(p["omega"]): p["beam"] for p in labels}
+    assert by[22] == 1 and by[40] is None

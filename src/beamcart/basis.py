@@ -319,10 +319,10 @@ class TabulatedBasis:
     """Any :class:`ModeBasis`, tabulated as piecewise quintic Hermite polynomials in ``x``.
 
     On each of ``pieces`` equal intervals the quintic matches phi, phi' and phi'' of every mode at
-    both ends, so the table is C2 and exact at the nodes. For 16 clamped-free modes and the
-    default 1024 pieces the largest errors, relative to each mode's largest value, are 1.9e-13
-    (values), 1.6e-11 (slopes) and 2.1e-9 (curvatures; limited by rounding in the coefficients,
-    it does not fall with more pieces). The layout is that of :mod:`beamcart.piecewise` (one
+    both ends, so the table is C2 and exact at the nodes. The errors for 16 clamped-free modes
+    and the default 1024 pieces are measured in ``docs/validation.md`` (section 10); the
+    curvature error is rounding in the coefficients and does not fall with more pieces. The
+    layout is that of :mod:`beamcart.piecewise` (one
     channel per mode), which the compiled kernel evaluates.
 
     Attributes

@@ -330,10 +330,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         f"wrote {dest}/: {len(summary['figures'])} figures, summary.json, report.html "
         f"({summary['wall_time_s']:.1f} s)",
     )
+    r200 = sup["tip_envelope_ratio_t200"]
+    if r200 is None:  # the tuned envelope is below the noise floor: only a lower bound
+        bound = sup["tip_envelope"]["200"].get("lower_bound")
+        r200_text = f">= {bound:.3g} (tuned envelope below the noise floor)" if bound else "n/a"
+    else:
+        r200_text = f"{r200:.3g}"
     _log(
         args,
         f"suppression (tip envelope at t = 200, detuned / tuned, same damping): "
-        f"{sup['tip_envelope_ratio_t200']:.3g}; open {dest / 'report.html'}",
+        f"{r200_text}; open {dest / 'report.html'}",
     )
     return EXIT_OK
 

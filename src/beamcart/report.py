@@ -48,11 +48,28 @@ def _fmt(v: Any) -> str:
     return html.escape(str(v))
 
 
+def _env(c: dict[str, Any], t: str) -> str:
+    """Format a tip envelope, marked when it lies below the run's noise floor."""
+    v = c["tip"]["envelope"][t]
+    if v is not None and t in c["tip"].get("envelope_below_noise_floor", []):
+        floor = c["noise_floor"]["amplitude"]
+        return f"<i>{_fmt(v)}</i>&nbsp;(&lt;&nbsp;floor&nbsp;{floor:.0e})"
+    return _fmt(v)
+
+
+def _vib(e: dict[str, Any]) -> str:
+    """Format the residual vibration energy ratio, marked at the noise floor."""
+    v = e["final_over_initial"]
+    if e.get("final_at_noise_floor"):
+        return f"<i>{_fmt(v)}</i>&nbsp;(&lt;&nbsp;floor&nbsp;{e['noise_floor_ratio']:.0e})"
+    return _fmt(v)
+
+
 def _cases_table(summary: dict[str, Any]) -> str:
     rows = [
         "<tr><th>case</th><th>formulation</th><th>K_dp</th><th>K_dq</th><th>max |tip|</th>"
         "<th>tip env t=200</th><th>tip env t=400</th><th>tip settling t</th><th>max |q|</th>"
-        "<th>max |p|</th><th>E(400)/E(0)</th><th>steps</th></tr>"
+        "<th>max |p|</th><th>E_vib(400)/E_vib(0)</th><th>steps</th></tr>"
     ]
     for name, c in summary["cases"].items():
         ctl = c["config"]["controller"]
@@ -66,12 +83,12 @@ def _cases_table(summary: dict[str, Any]) -> str:
                     _fmt(ctl["kdp"]),
                     _fmt(ctl["kdq"]),
                     _fmt(c["tip"]["max_abs"]),
-                    _fmt(c["tip"]["envelope"]["200"]),
-                    _fmt(c["tip"]["envelope"]["400"]),
+                    _env(c, "200"),
+                    _env(c, "400"),
                     _fmt(c["tip"]["settling_time"]),
                     _fmt(c["q"]["max_abs"]),
                     _fmt(c["p"]["max_abs"]),
-                    _fmt(c["energy"]["final_over_initial"]),
+                    _vib(c["energy"]),
                     _fmt(c["solver"]["steps"]),
                 )
             )
@@ -80,10 +97,20 @@ def _cases_table(summary: dict[str, Any]) -> str:
     return "<table>" + "".join(rows) + "</table>"
 
 
+def _ratio_cell(cmp: dict[str, Any]) -> str:
+    """Format a suppression ratio, or its lower bound and floor when the tuned value is noise."""
+    if cmp["at_noise_floor"]:
+        return (
+            f"&ge;&nbsp;{cmp['lower_bound']:.1e} <small>(tuned envelope {cmp['tuned']:.1e} is "
+            f"below the noise floor {cmp['noise_floor']:.0e} = 10 atol)</small>"
+        )
+    return _fmt(cmp["ratio"])
+
+
 def _suppression_table(summary: dict[str, Any]) -> str:
     rows = [
         "<tr><th>formulation</th><th>env ratio t=200</th><th>env ratio t=400</th>"
-        "<th>settling tuned</th><th>settling detuned</th></tr>"
+        "<th>noise floor</th><th>settling tuned</th><th>settling detuned</th></tr>"
     ]
     for form, s in summary["suppression"].items():
         rows.append(
@@ -92,8 +119,9 @@ def _suppression_table(summary: dict[str, Any]) -> str:
                 f"<td>{x}</td>"
                 for x in (
                     html.escape(form),
-                    _fmt(s["tip_envelope_ratio_t200"]),
-                    _fmt(s["tip_envelope_ratio_t400"]),
+                    _ratio_cell(s["tip_envelope"]["200"]),
+                    _ratio_cell(s["tip_envelope"]["400"]),
+                    f"{s['noise_floor']:.0e}",
                     _fmt(s["settling_time_tuned"]),
                     _fmt(s["settling_time_detuned"]),
                 )
@@ -114,9 +142,16 @@ def write_report(out: Path, summary: dict[str, Any]) -> Path:
         f"{summary['wall_time_s']:.1f} s. Numbers below come from <code>summary.json</code> "
         "in this folder; rerun with <code>beamcart reproduce</code>.</p>",
         "<h2>Cases (Table 4.1 and controls)</h2>",
+        "<p>E_vib is the residual vibration energy, measured about the quasi-static equilibrium "
+        "(the mass's static offset under the cart's acceleration is not vibration; "
+        "<code>beamcart.metrics.vibration_energy</code>). Values in <i>italics</i> are below the "
+        "run's noise floor (tip envelope 10 atol; energy ratio (10 atol / initial amplitude)"
+        "<sup>2</sup>) and are integration noise, not measurements.</p>",
         _cases_table(summary),
         "<h2>Suppression: tuned + damped against detuned + same damping</h2>",
-        "<p>Ratio of tip envelopes, detuned over tuned (above 1: tuning helps).</p>",
+        "<p>Ratio of tip envelopes, detuned over tuned (above 1: tuning helps). Where the tuned "
+        "envelope is below the noise floor (10 x atol) the ratio is not a measurement; only the "
+        "lower bound detuned / floor is given.</p>",
         _suppression_table(summary),
         "<h2>Figures</h2>",
     ]

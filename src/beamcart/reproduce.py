@@ -2,10 +2,16 @@
 
 ``reproduce(out_dir, quick)`` writes ``fig3_1.png`` ... ``fig4_25.png`` (numbered as in the
 thesis), a few extra figures (``extra_*.png``), ``summary.json`` (per case: solver stats, max
-amplitudes, envelopes, settling times; the suppression ratios; the spectral checks) and
-``report.html`` (self-contained). ``quick`` keeps every figure and case but uses shorter FFTs
-and the default tolerance; the full mode resamples to the thesis's step (0.00529) and uses its
-32768-point FFTs at rtol 1e-10.
+amplitudes, envelopes, settling times, residual vibration energy about the quasi-static
+equilibrium, energy-transfer times against E(0), the noise floor of 10 atol; the suppression
+ratios, given only as lower bounds where the tuned envelope is below the floor; the spectral
+checks, with whole-record peaks listed above :data:`beamcart.spectral.PEAK_THRESHOLD` of the
+largest and labelled by harmonics only when Omega_3 stays within the resolution) and
+``report.html`` (self-contained). :func:`run_cases`, :func:`chapter3` and
+:func:`suppression_summary` give the same numbers without the figures
+(``examples/validation_tables.py`` quotes them in ``docs/validation.md``). ``quick`` keeps
+every figure and case but uses shorter FFTs and the default tolerance; the full mode resamples
+to the thesis's step (0.00529) and uses its 32768-point FFTs at rtol 1e-10.
 
 Choices the thesis leaves open (documented in ``docs/validation.md``):
 
@@ -13,7 +19,9 @@ Choices the thesis leaves open (documented in ``docs/validation.md``):
 * the non-resonant case uses fixed omega_p = 24, omega_q = 20, well above the m = 1 tuning curves
   (omega_q* <= 3.52, 2 Omega_3 <= 7.04 along the path) and the quietest of a simulated grid
   (with 12, 8 the cart passes a sum-type combination resonance Omega_1 = Omega_3 + Omega_2 at
-  t ~ 217);
+  t ~ 217). On the sweeping path 24/20 also crosses combination resonances (every fixed choice
+  does), so ``examples/detuned_alternatives.py`` measures the suppression claim against other
+  detuned controls too;
 * tuning on the one-mode model, as the thesis; the controller schedules the gains every 2 time
   units with splines;
 * Chapter 3 figures use m = 0.1, Chapter 4 m = 1 (as the thesis).
@@ -40,13 +48,23 @@ from .motion import ConstantDeceleration, Trapezoid
 from .params import Initial, System
 from .result import Result
 from .tuning import (
+    TuningCurve,
     sweep_acceleration,
     sweep_mass,
     sweep_omega_q,
     tuning_curve,
 )
 
-__all__ = ["CASES", "Case", "reproduce"]
+__all__ = [
+    "CASES",
+    "SUPPRESSION_PAIRS",
+    "Case",
+    "Settings",
+    "chapter3",
+    "reproduce",
+    "run_cases",
+    "suppression_summary",
+]
 
 DETUNED = {"omega_p": 24.0, "omega_q": 20.0}
 
@@ -208,13 +226,19 @@ CAPTIONS: dict[str, str] = {
     "minimum gap.",
     "fig3_5": "Constant-deceleration motion (T = 400), used to study the effect of s''.",
     "fig3_6": "Tuning against s'' at s = 0.9 (m = 0.1, travel times 7..407): almost no influence.",
-    "fig3_7": "Control logic: tuning sets position gains K_p, K_q; velocity gains add damping.",
+    "fig3_7": "Control logic (closed loop): the cart motion feeds the tuning, which schedules the "
+    "position gains K_p = omega_p^2 - (2 Omega_3)^2 and K_q = omega_q^2 - omega_q*^2; the measured "
+    "p, p', q, q' come back to the feedback laws u_p = m [K_p (p - p_e) - K_dp p'] and "
+    "u_q = m [K_q (q - q_e) - K_dq q'] (eqs. 3.7-3.8: the position gains cancel part of the "
+    "springs, the velocity gains damp), which act on the beam and mass.",
     "fig4_1": "Prescribed cart motion for all Chapter 4 simulations (same as Fig. 3.1).",
     "fig4_6": "Grey level of the spectrograms: dark is high power (log scale).",
     "extra_suppression": "Tip envelopes: tuned + damped (set 2) against the same damping detuned, "
-    "and the undamped cases, on a log scale.",
-    "extra_energy_set1": "Energy in beam, q and p over time for set 1: it moves back and forth "
-    "between the subsystems under internal resonance.",
+    "and the undamped cases, on a log scale; the grey band is the noise floor (10 x atol): "
+    "envelopes inside it are integration noise.",
+    "extra_energy_set1": "Energy in beam, q and p over time for set 1 (springs at controlled "
+    "stiffness; symmetric log scale, the coupling term is a sign-indefinite kinetic cross term): "
+    "it moves back and forth between the subsystems under internal resonance.",
     "extra_energy_set2": "Energy in beam, q and p for set 2: with damping the exchanged energy is "
     "dissipated in the mass.",
 }
@@ -223,15 +247,37 @@ CAPTIONS: dict[str, str] = {
 def _case_caption(case: Case, kind: str) -> str:
     what = {
         "response": "time response (a) p, (b) q, (c) tip deflection",
-        "psd": "power spectra (mean squared amplitude, Welch, Hann) of p, q and the tip; "
-        "dotted lines: multiples of the record-averaged Omega_3",
         "spec_p": "spectrogram of p",
         "spec_q": "spectrogram of q",
         "spec_tip": "spectrogram of the tip deflection",
         "zoom_q": "magnified spectrogram of q (fundamental band)",
         "zoom_tip": "magnified spectrogram of the tip deflection (fundamental band)",
     }[kind]
+    if kind.startswith("spec"):
+        what += " (frequency axis cropped to the visible content)"
+    elif kind.startswith("zoom"):
+        what += "; red lines: Omega_3(t), Omega_2(t) and 2 Omega_3(t) of the tuning along the path"
     return f"{case.title}: {what}."
+
+
+def _psd_caption(case: Case, sp: dict[str, Any]) -> str:
+    """Caption of a whole-record PSD figure, stating exactly the markings drawn."""
+    lo, hi = sp["omega3_range"]
+    text = (
+        f"{case.title}: power spectra (mean squared amplitude, Welch, Hann, "
+        f"{sp['psd_segments']} segments of {sp['psd_nperseg']} points, resolution "
+        f"{sp['psd_resolution']:.3g} rad) of p, q and the tip. "
+    )
+    if sp["harmonic_lines"]:
+        text += "Grey lines: multiples of Omega_3 (odd dotted, even dashed). "
+    else:
+        text += (
+            f"No harmonic lines: Omega_3 sweeps from {hi:.3g} to {lo:.3g} over the record, more "
+            "than the resolution, so no single multiple marks a line (the harmonic content is "
+            "measured on the spectrograms: summary.json even_harmonic_power_fraction). "
+        )
+    bands = ", ".join(f"mode {i + 2} {a:.2f}-{b:.2f}" for i, (a, b) in enumerate(sp["beam_bands"]))
+    return text + f"Red shading: the bands swept by the beam's own modes along the path ({bands})."
 
 
 def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
@@ -252,17 +298,28 @@ def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
     written.append(name)
 
 
-def _chapter3(out: Path, written: list[str]) -> dict[str, Any]:
+def chapter3(out: Path | None = None, written: list[str] | None = None) -> dict[str, Any]:
+    """Measure the claims of thesis sec. 3.2 (and draw Figs. 3.1-3.7 into ``out`` if given).
+
+    Parameters
+    ----------
+    out : pathlib.Path, optional
+        Folder for the figures; default the numbers only.
+    written : list of str, optional
+        Names of the figures written, appended to (needed with ``out``).
+
+    Returns
+    -------
+    dict
+        The ``chapter3`` entry of ``summary.json``: minimum gaps of Fig. 3.2 (with the times and
+        cart positions of the two sweeps), monotonicity and range of Fig. 3.4, relative spreads
+        over the s'' range of Fig. 3.6.
+    """
     sys01 = System(m=0.1)
     trap = Trapezoid()
-    _save(
-        plots.motion_plot(trap, 420, title="Fig. 3.1 prescribed cart motion"),
-        out,
-        "fig3_1",
-        written,
-    )
     sweeps = []
-    for t in (150.0, 350.0):
+    sweep_t = (150.0, 350.0)
+    for t in sweep_t:
         s, sd, sdd = trap(t)
         sweeps.append(
             sweep_omega_q(
@@ -274,15 +331,39 @@ def _chapter3(out: Path, written: list[str]) -> dict[str, Any]:
                 label=f"t = {t:g} (s = {s:.3f}), m = 0.1",
             )
         )
-    _save(plots.omega_sweep_plot(sweeps, title="Fig. 3.2"), out, "fig3_2", written)
     c33 = tuning_curve(sys01, trap, np.linspace(0, 400, 201))
+    c34 = sweep_mass(System(), np.linspace(0.01, 2.0, 100), s=0.9, sdot=1 / 300)
+    T = np.linspace(7, 407, 81)
+    c36 = sweep_acceleration(sys01, T, s=0.9)
+    claims = {
+        "fig3_2_min_sigma": [float(sw.sigma.min()) for sw in sweeps],
+        "fig3_2_t": list(sweep_t),
+        "fig3_2_s": [float(trap(t)[0]) for t in sweep_t],
+        "fig3_4_sigma_increases_with_m": bool(np.all(np.diff(c34.sigma) > 0)),
+        "fig3_4_omega_q_decreases_with_m": bool(np.all(np.diff(c34.omega_q) < 0)),
+        "fig3_4_m_range": [float(c34.x[0]), float(c34.x[-1])],
+        "fig3_4_sigma_range": [float(c34.sigma[0]), float(c34.sigma[-1])],
+        "fig3_6_relative_spread_omega_q": float(np.ptp(c36.omega_q) / np.mean(c36.omega_q)),
+        "fig3_6_relative_spread_omega3": float(np.ptp(c36.omega3) / np.mean(c36.omega3)),
+        "fig3_6_relative_spread_sigma": float(np.ptp(c36.sigma) / np.mean(c36.sigma)),
+        "fig3_6_sddot_range": [float(c36.x.min()), float(c36.x.max())],
+        "fig3_6_travel_times": [float(T[0]), float(T[-1])],
+    }
+    if out is None or written is None:
+        return claims
+    _save(
+        plots.motion_plot(trap, 420, title="Fig. 3.1 prescribed cart motion"),
+        out,
+        "fig3_1",
+        written,
+    )
+    _save(plots.omega_sweep_plot(sweeps, title="Fig. 3.2"), out, "fig3_2", written)
     _save(
         plots.tuning_plot(c33, coord="s", title="Fig. 3.3 tuning along the path, m = 0.1"),
         out,
         "fig3_3",
         written,
     )
-    c34 = sweep_mass(System(), np.linspace(0.01, 2.0, 100), s=0.9, sdot=1 / 300)
     _save(plots.tuning_plot(c34, title="Fig. 3.4 tuning vs m at s = 0.9"), out, "fig3_4", written)
     _save(
         plots.motion_plot(
@@ -292,127 +373,184 @@ def _chapter3(out: Path, written: list[str]) -> dict[str, Any]:
         "fig3_5",
         written,
     )
-    T = np.linspace(7, 407, 81)
-    c36 = sweep_acceleration(sys01, T, s=0.9)
     _save(
         plots.tuning_plot(c36, title="Fig. 3.6 tuning vs s'' at s = 0.9, m = 0.1"),
         out,
         "fig3_6",
         written,
     )
-    _save(plots.control_diagram_plot(), out, "fig3_7", written)
-    # claims of sec. 3.2, measured
-    rel = float(np.ptp(c36.omega_q) / np.mean(c36.omega_q))
-    return {
-        "fig3_2_min_sigma": [float(sw.sigma.min()) for sw in sweeps],
-        "fig3_4_sigma_increases_with_m": bool(np.all(np.diff(c34.sigma) > 0)),
-        "fig3_4_sigma_range": [float(c34.sigma[0]), float(c34.sigma[-1])],
-        "fig3_6_relative_spread_omega_q": rel,
-        "fig3_6_relative_spread_omega3": float(np.ptp(c36.omega3) / np.mean(c36.omega3)),
-        "fig3_6_relative_spread_sigma": float(np.ptp(c36.sigma) / np.mean(c36.sigma)),
-        "fig3_6_sddot_range": [float(c36.x.min()), float(c36.x.max())],
-    }
+    _save(
+        plots.control_diagram_plot(title="Fig. 3.7 control logic (closed loop)"),
+        out,
+        "fig3_7",
+        written,
+    )
+    return claims
 
 
-def _omega3_path(cfg: RunConfig, t: np.ndarray) -> np.ndarray:
-    """Omega_3(t) of the tuned system along the path (the schedule's target)."""
-    return tuning_curve(cfg.system, cfg.motion, t).omega3
+def _omega3_path(cfg: RunConfig, t: np.ndarray) -> TuningCurve:
+    """Tuning of the system along the path (the schedule's target: Omega_2, Omega_3, ...)."""
+    return tuning_curve(cfg.system, cfg.motion, t)
+
+
+def _beam_bands(r: Result, t: np.ndarray, modes: int = 2) -> np.ndarray:
+    """Bands ``[low, high]`` swept by beam modes 2, 3, ... of the simulated plant along the path.
+
+    At each time of ``t`` the linear frequencies (eq. 3.1) of the plant with its springs at the
+    controlled stiffness the run applied (``omega^2 - K``, from the recorded gains) are computed;
+    the beam modes above the first are those left after the p mode and the (q, beam-1) pair.
+    """
+    sysm = r.system
+    kp = np.interp(t, r.t, r.gains["kp"])
+    kq = np.interp(t, r.t, r.gains["kq"])
+    s, sd, sdd = r.motion(t)
+    rows = []
+    for i in range(t.size):
+        eff = dataclasses.replace(
+            sysm,
+            omega_p=float(np.sqrt(sysm.omega_p**2 - kp[i])),
+            omega_q=float(np.sqrt(sysm.omega_q**2 - kq[i])),
+        )
+        f = frequencies(eff, float(s[i]), float(sd[i]), float(sdd[i]))
+        pair = (f.omega1, f.omega2, f.omega3)
+        rest = np.sort([w for w in f.omega if min(abs(w - x) for x in pair) > 1e-9])
+        rows.append(rest[:modes])
+    w = np.array(rows)
+    return np.column_stack([w.min(axis=0), w.max(axis=0)])
 
 
 def _spectral(
-    case: Case, cfg: RunConfig, r: Result, st: Settings, out: Path, written: list[str]
+    case: Case,
+    cfg: RunConfig,
+    r: Result,
+    st: Settings,
+    out: Path | None = None,
+    written: list[str] | None = None,
 ) -> dict[str, Any]:
+    """Spectral checks of one case; its figures too when ``out`` is given."""
     sigs = [("p", r.p), ("q", r.q), ("tip", r.tip)]
     if st.fft_dt != st.sample_dt:
         rs = [(n, *spectral.resample(r.t, x, st.fft_dt)) for n, x in sigs]
     else:
         rs = [(n, r.t, x) for n, x in sigs]
     specs = [(n, spectral.psd(t, x, nperseg=st.nfft)) for n, t, x in rs]
-    t_avg = np.linspace(0, r.t[-1], 401)
-    w3_path = _omega3_path(cfg, t_avg)
-    w3_mean = float(np.mean(w3_path))
-    beam = frequencies(dataclasses.replace(cfg.system, omega_q=1e3, omega_p=2e3), 0.5).omega
-    beam = beam[beam < 500]  # beam-dominated modes (spring frequencies moved out of the way)
+    resolution = specs[0][1].resolution
+    w3_path = _omega3_path(cfg, np.linspace(0, r.t[-1], 401)).omega3
+    steady = spectral.within_resolution(w3_path, resolution)
+    w3_label = float(np.mean(w3_path)) if steady else None
+    bands = _beam_bands(r, np.linspace(0, r.t[-1], 81))
+    sgs = {n: spectral.spectrogram(r.t, x, nperseg=st.spec_nperseg) for n, x in sigs}
+    path = _omega3_path(cfg, sgs["p"].t)  # local Omega_3 of every spectrogram slice
+    frac = {
+        n: spectral.harmonic_fractions(sgs[n], path.omega3)["record_even_fraction"]
+        for n in ("p", "q", "tip")
+    }
+    threshold = spectral.PEAK_THRESHOLD
+    peaks = {
+        n: spectral.label_peaks(sp, w3_label, bands, count=8, threshold=threshold)
+        for n, sp in specs
+    }
+    result = {
+        "omega3_range": [float(np.min(w3_path)), float(np.max(w3_path))],
+        "psd_resolution": resolution,
+        "psd_segments": specs[0][1].segments,
+        "psd_nperseg": specs[0][1].nperseg,
+        "harmonic_lines": steady,
+        "harmonic_labels": (
+            "peaks labelled by the nearest multiple of Omega_3"
+            if steady
+            else "omitted: Omega_3 varies over the record by more than the frequency resolution; "
+            "harmonic content is measured per spectrogram slice against the local Omega_3(t) "
+            "(even_harmonic_power_fraction)"
+        ),
+        "beam_bands": bands.tolist(),
+        "beam_label": "k: the peak lies within 3 bins of the band swept by beam mode k + 1",
+        "even_harmonic_power_fraction": frac,
+        "peak_threshold": threshold,
+        "peak_threshold_definition": "peaks listed only if their power is at least this fraction "
+        "of the largest power of the spectrum",
+        "peaks": peaks,
+    }
+    if out is None or written is None:
+        return result
     names = case.figures
     _save(
         plots.psd_plot(
-            [(f"({'abc'[i]}) {n}", s) for i, (n, s) in enumerate(specs)],
-            omega3=w3_mean,
-            beam=beam[1:3],
-            title=f"Fig. {names[1][3:].replace('_', '.')}: {case.title}; "
-            f"mean Omega_3 = {w3_mean:.3f}",
+            [(f"({'abc'[i]}) {n}", sp) for i, (n, sp) in enumerate(specs)],
+            omega3=w3_label,
+            beam=bands,
+            title=f"Fig. {names[1][3:].replace('_', '.')}: {case.title}",
         ),
         out,
         names[1],
         written,
     )
-    sgs = {}
-    for (n, x), fig_name in zip(sigs, names[2:5], strict=True):
-        sg = spectral.spectrogram(r.t, x, nperseg=st.spec_nperseg)
-        sgs[n] = sg
+    for (n, _x), fig_name in zip(sigs, names[2:5], strict=True):
         _save(
             plots.spectrogram_plot(
-                sg.band(0, 70),
+                sgs[n].band(0, 70),
                 title=f"Fig. {fig_name[3:].replace('_', '.')}: spectrogram of {n}, {case.title}",
             ),
             out,
             fig_name,
             written,
         )
+    curves = [
+        (path.x, path.omega3, r"$\Omega_3(t)$"),
+        (path.x, path.omega2, r"$\Omega_2(t)$"),
+        (path.x, 2 * path.omega3, r"$2\Omega_3(t)$"),
+    ]
     for n, fig_name in zip(("q", "tip"), names[5:7], strict=False):
         _save(
             plots.spectrogram_plot(
                 sgs[n].band(0, 10),
                 title=f"Fig. {fig_name[3:].replace('_', '.')}"
                 f": magnified spectrogram of {n}, {case.title}",
+                crop=False,
+                curves=curves,
             ),
             out,
             fig_name,
             written,
         )
-    w3_slices = _omega3_path(cfg, sgs["p"].t)
-    frac = {
-        n: spectral.harmonic_fractions(sgs[n], w3_slices)["record_even_fraction"]
-        for n in ("p", "q", "tip")
-    }
-    peaks = {n: spectral.label_peaks(s, w3_mean, beam, count=8) for n, s in specs}
-    return {
-        "omega3_mean": w3_mean,
-        "psd_resolution": specs[0][1].resolution,
-        "psd_segments": specs[0][1].segments,
-        "psd_nperseg": specs[0][1].nperseg,
-        "even_harmonic_power_fraction": frac,
-        "peaks": peaks,
-    }
+    return result
 
 
-def reproduce(
-    out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] | None = None
-) -> dict[str, Any]:
-    """Run every case and write every figure, ``summary.json`` and ``report.html`` into ``out_dir``.
+def run_cases(
+    st: Settings,
+    out: Path | None = None,
+    written: list[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[dict[str, Result], dict[str, Any], dict[str, str]]:
+    """Simulate every case of :data:`CASES` and measure it (figures only if ``out`` is given).
 
-    ``out_dir`` must exist; the CLI builds it in a temporary folder and moves it into place.
+    Parameters
+    ----------
+    st : Settings
+        Numerical settings (:meth:`Settings.for_mode`).
+    out : pathlib.Path, optional
+        Folder for the case figures; default no figures (the numbers only, as
+        ``examples/validation_tables.py`` uses them).
+    written : list of str, optional
+        Names of the figures written, appended to (needed with ``out``).
+    progress : callable, optional
+        Called with a message per step.
+
+    Returns
+    -------
+    results : dict
+        Case name -> :class:`Result`.
+    cases : dict
+        Case name -> its ``summary.json`` entry (config, solver stats, :func:`metrics.summarize`,
+        spectral checks).
+    captions : dict
+        Figure name -> caption, for the figures of the cases.
     """
-    from .report import write_report
-
-    out = Path(out_dir)
-    st = Settings.for_mode(quick)
     say = progress or (lambda _msg: None)
-    t0 = time.perf_counter()
-    written: list[str] = []
-    say("chapter 3: tuning curves")
-    ch3 = _chapter3(out, written)
-    _save(
-        plots.motion_plot(Trapezoid(), 420, title="Fig. 4.1 prescribed cart motion"),
-        out,
-        "fig4_1",
-        written,
-    )
-    _save(plots.greyscale_plot(), out, "fig4_6", written)
     solver = SolverOptions(t_end=400.0, rtol=st.rtol, atol=st.atol, sample_dt=st.sample_dt)
     results: dict[str, Result] = {}
     cases: dict[str, Any] = {}
-    captions = dict(CAPTIONS)
+    captions: dict[str, str] = {}
     for case in CASES:
         say(f"simulating {case.name}")
         cfg = case.config(solver)
@@ -431,38 +569,102 @@ def reproduce(
         }
         if case.figures:
             fig_name = case.figures[0]
-            label = fig_name[3:].replace("_", ".") if fig_name.startswith("fig") else case.name
-            _save(
-                plots.response_plot(r, title=f"Fig. {label}: {case.title}"), out, fig_name, written
-            )
             captions[fig_name] = _case_caption(case, "response")
+            if out is not None and written is not None:
+                label = fig_name[3:].replace("_", ".") if fig_name.startswith("fig") else case.name
+                _save(
+                    plots.response_plot(r, title=f"Fig. {label}: {case.title}"),
+                    out,
+                    fig_name,
+                    written,
+                )
         if len(case.figures) > 1:
             say(f"spectra of {case.name}")
             entry["spectral"] = _spectral(case, cfg, r, st, out, written)
+            captions[case.figures[1]] = _psd_caption(case, entry["spectral"])
             for kind, name in zip(
-                ("psd", "spec_p", "spec_q", "spec_tip", "zoom_q", "zoom_tip"),
-                case.figures[1:],
+                ("spec_p", "spec_q", "spec_tip", "zoom_q", "zoom_tip"),
+                case.figures[2:],
                 strict=False,
             ):
                 captions[name] = _case_caption(case, kind)
         cases[case.name] = entry
-    # the central claim: tuned + damped against detuned + same damping
-    suppression = {}
-    for form, a, b in (
-        ("lagrangian", "set2", "set2_detuned"),
-        ("thesis", "set2_thesis", "set2_detuned_thesis"),
-    ):
+    return results, cases, captions
+
+
+#: The pairs compared for the central claim: formulation -> (tuned + damped, detuned + same).
+SUPPRESSION_PAIRS = {
+    "lagrangian": ("set2", "set2_detuned"),
+    "thesis": ("set2_thesis", "set2_detuned_thesis"),
+}
+
+
+def suppression_summary(results: dict[str, Result], cases: dict[str, Any]) -> dict[str, Any]:
+    """Measure the central claim: tuned + damped against detuned + the same damping.
+
+    Parameters
+    ----------
+    results, cases : dict
+        As returned by :func:`run_cases`.
+
+    Returns
+    -------
+    dict
+        Per formulation: the two case names; ``tip_envelope``, the comparison at t = 200 and 400
+        (:func:`beamcart.metrics.suppression_at`: both envelopes, the ratio or, where the tuned
+        envelope is below the noise floor of 10 x atol, only a lower bound); the same ratios
+        flat (``tip_envelope_ratio_t200``, ``tip_envelope_ratio_t400``: None at the noise
+        floor); the noise floor; settling times; the residual vibration energy ratios
+        E_vib(400)/E_vib(0) and the ratio below which they are noise.
+    """
+    out = {}
+    for form, (a, b) in SUPPRESSION_PAIRS.items():
         ra, rb = results[a], results[b]
-        suppression[form] = {
+        at = {f"{t:g}": metrics.suppression_at(ra, rb, t) for t in (200.0, 400.0)}
+        out[form] = {
             "tuned": a,
             "detuned": b,
-            "tip_envelope_ratio_t200": metrics.suppression_ratio(ra, rb, 200.0),
-            "tip_envelope_ratio_t400": metrics.suppression_ratio(ra, rb, 400.0),
+            "noise_floor": metrics.noise_floor(ra),
+            "noise_floor_definition": "10 x atol of the tuned run; a tuned envelope below it is "
+            "integration noise and only the lower bound detuned / noise_floor is reported",
+            "tip_envelope": at,
+            "tip_envelope_ratio_t200": at["200"]["ratio"],
+            "tip_envelope_ratio_t400": at["400"]["ratio"],
             "settling_time_tuned": cases[a]["tip"]["settling_time"],
             "settling_time_detuned": cases[b]["tip"]["settling_time"],
-            "energy_final_over_initial_tuned": cases[a]["energy"]["final_over_initial"],
-            "energy_final_over_initial_detuned": cases[b]["energy"]["final_over_initial"],
+            "vibration_energy_final_over_initial_tuned": cases[a]["energy"]["final_over_initial"],
+            "vibration_energy_final_over_initial_detuned": cases[b]["energy"]["final_over_initial"],
+            "vibration_energy_noise_floor_ratio": cases[a]["energy"]["noise_floor_ratio"],
         }
+    return out
+
+
+def reproduce(
+    out_dir: str | Path, quick: bool = False, progress: Callable[[str], None] | None = None
+) -> dict[str, Any]:
+    """Run every case and write every figure, ``summary.json`` and ``report.html`` into ``out_dir``.
+
+    ``out_dir`` must exist; the CLI builds it in a temporary folder and moves it into place.
+    """
+    from .report import write_report
+
+    out = Path(out_dir)
+    st = Settings.for_mode(quick)
+    say = progress or (lambda _msg: None)
+    t0 = time.perf_counter()
+    written: list[str] = []
+    say("chapter 3: tuning curves")
+    ch3 = chapter3(out, written)
+    _save(
+        plots.motion_plot(Trapezoid(), 420, title="Fig. 4.1 prescribed cart motion"),
+        out,
+        "fig4_1",
+        written,
+    )
+    _save(plots.greyscale_plot(), out, "fig4_6", written)
+    results, cases, case_captions = run_cases(st, out, written, say)
+    captions = {**CAPTIONS, **case_captions}
+    suppression = suppression_summary(results, cases)
     env = [
         (
             f"{n} ({results[n].system.formulation})",
@@ -472,7 +674,11 @@ def reproduce(
         for n in ("set1", "set2", "set2_detuned", "nonresonant", "set2_thesis")
     ]
     _save(
-        plots.envelope_compare_plot(env, title="tip envelopes (10-unit moving max)"),
+        plots.envelope_compare_plot(
+            env,
+            title="tip envelopes (10-unit moving max)",
+            floor=metrics.noise_floor(results["set2"]),
+        ),
         out,
         "extra_suppression",
         written,
@@ -489,7 +695,6 @@ def reproduce(
         "extra_energy_set2",
         written,
     )
-    captions["extra_set2_detuned"] = _case_caption(CASES[5], "response")
     from .version import __version__
 
     summary: dict[str, Any] = {

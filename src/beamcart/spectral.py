@@ -26,6 +26,7 @@ from scipy.interpolate import CubicSpline
 from .params import check_real
 
 __all__ = [
+    "PEAK_THRESHOLD",
     "THESIS_DT",
     "THESIS_NFFT",
     "Spectrogram",
@@ -35,6 +36,7 @@ __all__ = [
     "psd",
     "resample",
     "spectrogram",
+    "within_resolution",
 ]
 
 #: Mean step of the thesis's resampled record (sec. 4.3, Fig. 4.4) and its FFT length.
@@ -217,64 +219,113 @@ def spectrogram(
     return Spectrogram(float(t[0]) + tt, 2.0 * math.pi * f, p / (2.0 * math.pi), dt, nps, nov)
 
 
+#: Default relative threshold of :func:`label_peaks`: peaks below this fraction of the largest
+#: power in the spectrum are not listed (they are leakage and round-off, not lines).
+PEAK_THRESHOLD = 1e-6
+
+
+def within_resolution(freq: Any, resolution: float) -> bool:
+    """Tell whether a frequency history stays within one frequency bin over a record.
+
+    Labelling a whole-record peak by a multiple of Omega_3 (or by a beam frequency) is meaningful
+    only if that frequency moves by less than the resolution over the record; otherwise the
+    labels must come from time-resolved spectra (:func:`harmonic_fractions`).
+
+    Parameters
+    ----------
+    freq : array_like
+        The frequency over the record (rad per unit time), e.g. Omega_3(t) along the path.
+    resolution : float
+        Bin spacing of the spectrum (:attr:`Spectrum.resolution`).
+
+    Returns
+    -------
+    bool
+        ``max(freq) - min(freq) <= resolution``.
+    """
+    f = np.asarray(freq, dtype=float)
+    return bool(np.ptp(f) <= resolution) if f.size else True
+
+
 def label_peaks(
     spec: Spectrum,
-    omega3: float,
-    beam: np.ndarray | None = None,
+    omega3: float | None = None,
+    beam: Any = None,
     count: int = 12,
     tol: float | None = None,
+    threshold: float = PEAK_THRESHOLD,
 ) -> list[dict[str, Any]]:
-    """Find the ``count`` most prominent peaks, each labelled by the nearest multiple of Omega_3.
+    """Find the ``count`` most prominent peaks above ``threshold`` of the largest power.
 
-    Peaks are those of ``log10(power)`` with a prominence of at least 0.5 (half a decade).
+    Peaks are those of ``log10(power)`` with a prominence of at least 0.5 (half a decade) and a
+    power of at least ``threshold * max(power)``. They are labelled by the nearest multiple of
+    ``omega3`` only if ``omega3`` is given: pass it only for a record over which Omega_3 stays
+    within the resolution (:func:`within_resolution`), never a record mean of a frequency that
+    sweeps.
 
     Parameters
     ----------
     spec : Spectrum
         The spectrum searched.
-    omega3 : float
-        Omega_3 (rad per unit time), > 0.
-    beam : numpy.ndarray, optional
-        Beam frequencies to match peaks against (rad per unit time).
+    omega3 : float, optional
+        Omega_3 (rad per unit time), > 0; default no harmonic labels.
+    beam : array_like, optional
+        Beam frequencies to match peaks against (rad per unit time), shape ``(k,)``, or the
+        bands ``(k, 2)`` they sweep over the record (``[low, high]`` per mode).
     count : int
         Largest number of peaks returned.
     tol : float, optional
-        Largest distance from a peak to a matched beam frequency; default 3 bins
+        Largest distance from a peak to a matched beam frequency or band; default 3 bins
         (``3 * spec.resolution``).
+    threshold : float
+        Relative power threshold, in [0, 1) (default :data:`PEAK_THRESHOLD`).
 
     Returns
     -------
     list of dict
-        One per peak, in ascending frequency: ``omega``, ``power``, ``multiple`` (nearest
-        integer k >= 1 of k Omega_3), ``offset`` (omega - k Omega_3), ``parity``
-        ("even"/"odd") and ``beam`` (1-based index of the nearest beam frequency if it is
-        within ``tol``, else None).
+        One per peak, in ascending frequency: ``omega``, ``power``, ``relative_power``
+        (``power / max(power)``), ``multiple`` (nearest integer k >= 1 of k Omega_3),
+        ``offset`` (omega - k Omega_3), ``parity`` ("even"/"odd") -- these three None without
+        ``omega3`` -- and ``beam`` (1-based index of the nearest beam frequency or band within
+        ``tol``, else None).
 
     Raises
     ------
     ValueError
-        If ``omega3`` is not a positive finite number.
+        If ``omega3`` is given and not a positive finite number, or ``threshold`` is not in
+        [0, 1).
     """
-    omega3 = check_real("omega3", omega3, lo=0.0, lo_open=True)
+    if omega3 is not None:
+        omega3 = check_real("omega3", omega3, lo=0.0, lo_open=True)
+    threshold = check_real("threshold", threshold, lo=0.0, hi=1.0, hi_open=True)
     tol = 3 * spec.resolution if tol is None else tol
+    pmax = float(np.max(spec.power)) if spec.power.size else 0.0
     logp = np.log10(np.maximum(spec.power, 1e-300))
     idx, props = scipy.signal.find_peaks(logp, prominence=0.5)
-    order = np.argsort(props["prominences"])[::-1][:count]
+    keep = spec.power[idx] >= threshold * pmax
+    idx, prom = idx[keep], props["prominences"][keep]
+    order = np.argsort(prom)[::-1][:count]
+    bands = None
+    if beam is not None and len(beam):
+        b = np.asarray(beam, dtype=float)
+        bands = np.column_stack([b, b]) if b.ndim == 1 else b
     out = []
     for i in sorted(idx[order], key=lambda j: spec.omega[j]):
         w = float(spec.omega[i])
-        k = max(1, round(w / omega3))
         nb = None
-        if beam is not None and len(beam):
-            j = int(np.argmin(np.abs(np.asarray(beam) - w)))
-            nb = j + 1 if abs(beam[j] - w) <= tol else None
+        if bands is not None:
+            dist = np.maximum(bands[:, 0] - w, 0.0) + np.maximum(w - bands[:, 1], 0.0)
+            j = int(np.argmin(dist))
+            nb = j + 1 if dist[j] <= tol else None
+        k = None if omega3 is None else max(1, round(w / omega3))
         out.append(
             {
                 "omega": w,
                 "power": float(spec.power[i]),
-                "multiple": int(k),
-                "offset": w - k * omega3,
-                "parity": "even" if k % 2 == 0 else "odd",
+                "relative_power": float(spec.power[i] / pmax),
+                "multiple": k,
+                "offset": None if k is None or omega3 is None else w - k * omega3,
+                "parity": None if k is None else ("even" if k % 2 == 0 else "odd"),
                 "beam": nb,
             }
         )
