@@ -346,9 +346,11 @@ def _flatten_metrics(m: dict[str, Any]) -> dict[str, Any]:
         row[f"{sig}_settling"] = m[sig]["settling_time"]
         for t, v in m[sig]["envelope"].items():
             row[f"{sig}_env_{t}"] = v
-    row["energy_initial"] = m["energy"]["initial"]
-    row["energy_final"] = m["energy"]["final"]
-    row["energy_ratio"] = m["energy"]["final_over_initial"]
+    # residual vibration energy about the quasi-static equilibrium (metrics.vibration_energy),
+    # not the total: the total holds the static offset of the p spring under deceleration
+    row["vibration_energy_initial"] = m["energy"]["initial"]
+    row["vibration_energy_final"] = m["energy"]["final"]
+    row["vibration_energy_ratio"] = m["energy"]["final_over_initial"]
     return row
 
 
