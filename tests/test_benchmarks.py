@@ -22,3 +22,23 @@ def test_numpy_baseline_matches_kernel():
     for t in (2.0, 7.5, 15.0):
         y = rng.normal(scale=0.02, size=12)
         assert_allclose(npm(t, y), kern.rhs(t, y), rtol=1e-9, atol=1e-9)
+
+
+def test_performance_doc_step_counts_match_a_fresh_run():
+    """The (c) row of docs/performance.md quotes what the benchmark's fast run does."""
+    import re
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "performance.md").read_text()
+    row = next(ln for ln in doc.splitlines() if ln.startswith("| (c) fast backend, cold"))
+    steps, nfev = (int(x.replace(",", "")) for x in re.findall(r"\| ([\d,]+) ", row)[:2])
+    r = bc.simulate(
+        bc.System(m=1.0, omega_p=24.0, omega_q=20.0),
+        bc.Trapezoid(),
+        bc.Initial(tip=0.1, p=1e-5, q=1e-5),
+        400.0,
+        bc.InternalResonanceController(kdp=0.3, kdq=0.3),
+        rtol=1e-8,
+        atol=1e-11,
+        sample_dt=0.01,
+    )
+    assert (r.stats.steps, r.stats.rhs_evals) == (steps, nfev)
