@@ -55,9 +55,9 @@ def test_grid_and_serial_run(tmp_path):
     assert info["runs"] == 8 and info["ran"] == 8 and info["failed"] == 0
     t = _table(tmp_path / "out")
     assert t.sizes["run"] == 8
-    assert set(["tip_env_50", "tip_settling", "q_max", "vibration_energy_ratio", "controller__kdp"]) <= set(
-        t.data_vars
-    )
+    assert set(
+        ["tip_env_50", "tip_settling", "q_max", "vibration_energy_ratio", "controller__kdp"]
+    ) <= set(t.data_vars)
     assert np.all(np.isfinite(t["tip_max"].values)) and bool(t["complete"].all())
     # a second call resumes: nothing to run
     again = run_sweep(sw, tmp_path / "out", executor="serial")
