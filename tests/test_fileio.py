@@ -107,10 +107,9 @@ def test_force_replaces_only_beamcart_folders(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "was not written by beamcart" in err and (mine / "thesis.tex").exists()
     out = tmp_path / "out"
-    assert main(["run", str(cfg), "--out", str(out), "--no-plot", "-q"]) == 0
-    (out / "extra.txt").write_text("x")
+    assert main(["run", str(cfg), "--out", str(out), "-q"]) == 0  # with its figure
     assert main(["run", str(cfg), "--out", str(out), "--force", "--no-plot", "-q"]) == 0
-    assert not (out / "extra.txt").exists() and (out / "summary.json").exists()
+    assert not (out / "response.png").exists() and (out / "summary.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "mine", "out"]
 
 
@@ -203,3 +202,42 @@ def test_stale_cleanup_removes_only_beamcart_temp_folders_of_dead_processes(tmp_
         d.mkdir()
     assert clean_stale(tmp_path) == [ours]
     assert old.exists() and user.exists() and live.exists()
+
+
+def test_force_refuses_to_delete_the_users_files_inside_a_beamcart_folder(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CFG)
+    out = tmp_path / "res"
+    assert main(["run", str(cfg), "--out", str(out), "--no-plot", "-q"]) == 0
+    (out / "notes.md").write_text("precious")
+    (out / "analysis").mkdir()
+    before = _tree(out)
+    assert main(["run", str(cfg), "--out", str(out), "--force", "--no-plot"]) == 2
+    err = capsys.readouterr().err
+    assert "holds files beamcart did not write (analysis, notes.md)" in err
+    assert _tree(out) == before
+    (out / "notes.md").unlink()
+    (out / "analysis").rmdir()
+    inside = out / "my.toml"  # the config itself inside the output folder
+    inside.write_text(CFG)
+    assert main(["run", str(inside), "--out", str(out), "--force", "--no-plot"]) == 2
+    assert inside.exists()
+
+
+def test_symlink_and_live_temp_folders_are_left_alone(tmp_path):
+    from beamcart.fileio import clean_stale
+
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    with pytest.raises(OutputError, match="symbolic link"):
+        check_output_path(link, force=True)
+    # a folder being built by a live OutputDir is locked: even a 'dead' pid in its name (another
+    # pid namespace) does not make it stale
+    d = OutputDir(tmp_path / "x", force=False)
+    fake = d.tmp.with_name(f".x.tmp-{2**22 + 7}-abcdefgh")
+    d.tmp.rename(fake)
+    d.tmp = fake
+    assert clean_stale(tmp_path) == [] and fake.exists()
+    d.discard()

@@ -51,6 +51,8 @@ __all__ = [
 MARKERS = ("summary.json", "sweep.json", "tuning.nc")
 
 
+#: the names of atomic_write's temporary files
+_TMP_FILE = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
 #: the names of beamcart's temporary folders (``tempfile.mkdtemp`` adds 8 characters)
 _TMP_NAME = re.compile(r"\..+\.tmp-(\d+)-(?:[a-z0-9_]{8}|old)")
 #: top-level folders that hold kernel pseudo-filesystems, never output
@@ -297,14 +299,20 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
     if str(dest).strip() == "":
         raise OutputError(f"{flag} must not be empty")
     d = Path(dest)
-    top = d.absolute().parts[1:2]
-    if top and top[0] in _PSEUDO_FILESYSTEMS:
+    top = d.absolute().parts[1:3]
+    if top and top[0] in _PSEUDO_FILESYSTEMS and tuple(top) != ("dev", "shm"):
         raise OutputError(f"{flag} {d}: /{top[0]} is not a place for output (a kernel filesystem)")
     why = _protected(d)
     if why is not None:
         raise OutputError(f"{flag} {d} cannot be an output folder: {why}")
+    if d.is_symlink():
+        raise OutputError(f"{flag} {d} is a symbolic link; give the folder it points to")
     if d.exists() and not d.is_dir():
         raise OutputError(f"{flag} {d} exists and is not a directory")
+    if d.is_dir() and os.path.ismount(d):
+        raise OutputError(
+            f"{flag} {d} is a mount point, which cannot be replaced; write into a folder inside it"
+        )
     if d.is_dir() and any(d.iterdir()):
         if not force:
             raise OutputError(
@@ -315,6 +323,13 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
                 f"{flag} {d} was not written by beamcart (none of {', '.join(MARKERS)}); --force "
                 "replaces only beamcart's own output folders: choose another or remove it yourself"
             )
+        foreign = foreign_entries(d)
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+            raise OutputError(
+                f"{flag} {d} holds files beamcart did not write ({shown}); --force would delete "
+                "them: move them out or choose another folder"
+            )
     # the nearest existing ancestor must be a writable directory
     anc = d.absolute().parent
     while not anc.exists():
@@ -324,6 +339,56 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
     if not os.access(anc, os.W_OK | os.X_OK):
         raise OutputError(f"{flag} {d}: {anc} is not writable")
     return d
+
+
+#: Names of the files and folders beamcart's commands write into an output folder; anything
+#: else found there is the user's, and ``--force`` refuses to delete it.
+OUTPUT_NAMES = (
+    "summary.json",
+    "response.nc",
+    "response.png",
+    "tuning.csv",
+    "tuning.nc",
+    "tuning.png",
+    "report.html",
+    "sweep.json",
+    "table.nc",
+    "table.csv",
+    "runs",
+    "fig*.png",
+    "extra_*.png",
+)
+
+
+def foreign_entries(folder: Path) -> list[str]:
+    """Entries of ``folder`` that no beamcart command writes (see :data:`OUTPUT_NAMES`).
+
+    Parameters
+    ----------
+    folder : Path
+        An output folder.
+
+    Returns
+    -------
+    list of str
+        Sorted names; inside ``runs/`` only beamcart's run records are expected.
+    """
+    import fnmatch
+
+    out = []
+    for p in sorted(folder.iterdir()):
+        if p.name.startswith(".") and _TMP_FILE.fullmatch(p.name):
+            continue  # an atomic_write temporary of a killed run
+        if not any(fnmatch.fnmatch(p.name, pat) for pat in OUTPUT_NAMES) or p.is_symlink():
+            out.append(p.name)
+        elif p.name == "runs" and p.is_dir():
+            out += [
+                f"runs/{q.name}"
+                for q in sorted(p.iterdir())
+                if not (q.is_file() and fnmatch.fnmatch(q.name, "run_*_*.json"))
+                and not _TMP_FILE.fullmatch(q.name)
+            ]
+    return out
 
 
 @contextlib.contextmanager
@@ -363,6 +428,10 @@ class OutputDir:
             tempfile.mkdtemp(prefix=f".{self.dest.name}.tmp-{os.getpid()}-", dir=self.dest.parent)
         )
         os.chmod(self.tmp, 0o777 & ~_umask())
+        # held while the folder is built: clean_stale of any process (even one in another pid
+        # namespace, where our pid means nothing) sees that the folder is in use
+        self._lock_fd: int | None = os.open(self.tmp, os.O_RDONLY)
+        fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
     def path(self, name: str) -> Path:
         """Path of ``name`` inside the folder being built.
@@ -398,27 +467,48 @@ class OutputDir:
                     conflict = "was written by another process meanwhile"
                 elif not self.dest.is_dir() or not is_beamcart_folder(self.dest):
                     conflict = "was replaced by something beamcart did not write"
+                elif foreign_entries(self.dest):
+                    conflict = "now holds files beamcart did not write"
             if conflict is not None:
                 keep = _free_name(self.dest)
                 os.rename(self.tmp, keep)
+                self._unlock()
                 raise OutputError(
                     f"{self.dest} {conflict}; nothing was replaced, this result is in {keep}"
                 )
-            if self.dest.exists() and any(self.dest.iterdir()):
-                if _exchange(self.tmp, self.dest):  # one atomic swap: tmp now holds the old one
-                    shutil.rmtree(self.tmp, ignore_errors=True)
-                else:  # no renameat2: two renames (the old folder is kept if killed between)
-                    old = self.dest.with_name(f".{self.dest.name}.tmp-{os.getpid()}-old")
-                    os.rename(self.dest, old)
-                    os.rename(self.tmp, self.dest)
-                    shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(self.tmp, self.dest)  # onto nothing, or onto an empty folder
+            try:
+                self._swap_in()
+            except OSError as exc:
+                keep = _free_name(self.dest)
+                os.rename(self.tmp, keep)
+                self._unlock()
+                raise OutputError(
+                    f"cannot move the result onto {self.dest} ({exc.strerror}); it is in {keep}"
+                ) from None
+        self._unlock()
         return self.dest
+
+    def _swap_in(self) -> None:
+        if self.dest.exists() and any(self.dest.iterdir()):
+            if _exchange(self.tmp, self.dest):  # one atomic swap: tmp now holds the old one
+                shutil.rmtree(self.tmp, ignore_errors=True)
+            else:  # no renameat2: two renames (the old folder is kept if killed between)
+                old = self.dest.with_name(f".{self.dest.name}.tmp-{os.getpid()}-old")
+                os.rename(self.dest, old)
+                os.rename(self.tmp, self.dest)
+                shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(self.tmp, self.dest)  # onto nothing, or onto an empty folder
 
     def discard(self) -> None:
         """Remove the folder being built (after a failure)."""
         shutil.rmtree(self.tmp, ignore_errors=True)
+        self._unlock()
+
+    def _unlock(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -441,6 +531,21 @@ def _free_name(dest: Path) -> Path:
         if not cand.exists():
             return cand
     raise OutputError(f"no free name next to {dest}")  # pragma: no cover
+
+
+def _in_use(folder: Path) -> bool:
+    """True if a live :class:`OutputDir` holds the lock on ``folder``."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return True  # cannot tell: leave it alone
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def clean_stale(folder: Path) -> list[Path]:
@@ -467,7 +572,7 @@ def clean_stale(folder: Path) -> list[Path]:
         if m is None:
             continue  # not a name beamcart gives: leave it alone
         pid = int(m.group(1))
-        if not p.is_dir() or pid == os.getpid() or pid_alive(pid):
+        if not p.is_dir() or pid == os.getpid() or pid_alive(pid) or _in_use(p):
             continue  # in use
         if p.name.endswith("-old"):
             # the previous folder, moved aside by a commit that was killed before it finished:
