@@ -361,7 +361,7 @@ OUTPUT_NAMES = (
 
 
 def foreign_entries(folder: Path) -> list[str]:
-    """Entries of ``folder`` that no beamcart command writes (see :data:`OUTPUT_NAMES`).
+    """List the entries of ``folder`` that no beamcart command writes (:data:`OUTPUT_NAMES`).
 
     Parameters
     ----------
@@ -534,7 +534,7 @@ def _free_name(dest: Path) -> Path:
 
 
 def _in_use(folder: Path) -> bool:
-    """True if a live :class:`OutputDir` holds the lock on ``folder``."""
+    """Tell whether a live :class:`OutputDir` holds the lock on ``folder``."""
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:
