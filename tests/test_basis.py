@@ -175,3 +175,18 @@ def test_basis_with_wrong_interface_or_size_is_refused():
         bc.simulate(bc.System(), bc.Stationary(0.5), t_end=1.0, basis=object())
     with pytest.raises(ValueError, match=r"3 modes but system\.n_modes = 4"):
         bc.simulate(bc.System(), bc.Stationary(0.5), t_end=1.0, basis=FlippedCantilever(3))
+
+
+def test_user_basis_enters_the_hash_and_must_be_orthonormal():
+    import beamcart as bc
+
+    class Scaled(FlippedCantilever):
+        def eval(self, x, derivative=0):
+            return 2.0 * super().eval(x, derivative)
+
+    kw = dict(t_end=1.0)
+    a = bc.simulate(bc.System(), bc.Stationary(0.5), **kw)
+    b = bc.simulate(bc.System(), bc.Stationary(0.5), basis=FlippedCantilever(4), **kw)
+    assert a.config_sha256 != b.config_sha256
+    with pytest.raises(ValueError, match="not orthonormal"):
+        bc.simulate(bc.System(), bc.Stationary(0.5), basis=Scaled(4), **kw)

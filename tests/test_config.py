@@ -178,3 +178,14 @@ def test_si_config_errors_quote_the_value_as_written():
     data = {"physical": dict(STEEL), "solver": {"sample_dt": -0.01}}
     with pytest.raises(ConfigError, match=r"you wrote sample_dt = -0\.01 s"):
         parse_config(data)
+
+
+def test_equal_values_give_equal_hashes():
+    import numpy as np
+
+    base = {"system": {}, "motion": {"kind": "trapezoid", "t1": 100.0}, "initial": {"tip": 0.0}}
+    alt = {"system": {}, "motion": {"kind": "trapezoid", "t1": 100}, "initial": {"tip": -0.0}}
+    assert parse_config(base).digest() == parse_config(alt).digest()
+    a = bc.ConstantDeceleration(T=400.0).to_dict()
+    assert a == bc.ConstantDeceleration(T=np.int64(400)).to_dict()
+    assert type(bc.Stationary(s=np.array(0.5)).s) is float

@@ -159,3 +159,34 @@ def test_stiffness_scale_scales_the_bare_beam_frequencies():
     w0 = np.sort(frequencies(base, 0.5, model="n_mode").omega)[:3]
     w1 = np.sort(frequencies(stiff, 0.5, model="n_mode").omega)[:3]
     assert_allclose(w1 / w0, 1.1, rtol=1e-7)  # sqrt(1.21); the 1e-9 mass shifts by ~1e-9
+
+
+def test_a_failing_sampled_controller_keeps_the_run_so_far():
+    @dataclass
+    class Breaks:
+        dt_c: float = 0.5
+        ret: Any = "raise"
+
+        def update(self, m: bc.Measurement) -> Any:
+            if m.t >= 2.5:
+                if self.ret == "raise":
+                    raise RuntimeError("sensor lost")
+                return self.ret
+            return bc.Gains()
+
+        def to_dict(self) -> dict[str, Any]:
+            return {"kind": "breaks"}
+
+    for ctl, words in ((Breaks(), "raised RuntimeError"), (Breaks(ret=None), "returned None")):
+        r = bc.simulate(SYS, MOTION, controller=ctl, t_end=10.0)
+        assert not r.complete and words in r.stats.message and "t = 2.5" in r.stats.message
+        assert r.t[-1] == pytest.approx(2.5)
+
+    class NoDict:
+        dt_c = 1.0
+
+        def update(self, m):
+            return bc.Gains()
+
+    with pytest.raises(ValueError, match="to_dict must be a method"):
+        bc.simulate(SYS, MOTION, controller=NoDict(), t_end=1.0)

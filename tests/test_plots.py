@@ -83,8 +83,10 @@ def test_motion_plot_draws_speed_and_position():
 
 
 def test_incomplete_run_is_marked_in_the_figure():
-    # enough steps to pass simulate()'s up-front stability bound (~605), too few to finish
-    r = bc.simulate(bc.System(), bc.Stationary(0.5), t_end=50.0, max_steps=1000)
+    # a negative damping gain: the run diverges and stops early (not refusable up front)
+    r = bc.simulate(
+        bc.System(), bc.Stationary(0.5), t_end=50.0, controller=bc.ConstantGains(kdq=-5)
+    )
     assert not r.complete
     fig = r.plot()
     assert fig.axes[0].get_title().startswith("INCOMPLETE")

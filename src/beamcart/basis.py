@@ -429,4 +429,18 @@ def tabulate(basis: ModeBasis, pieces: int = 1024) -> TabulatedBasis:
     a4 = (-15.0 * r0 + 7.0 * r1 * h - r2 * h**2) / h**4
     a5 = (6.0 * r0 - 3.0 * r1 * h + 0.5 * r2 * h**2) / h**5
     coeffs = np.ascontiguousarray(np.stack([a0, a1, a2, a3, a4, a5], axis=1))
-    return TabulatedBasis(breaks=x, coeffs=coeffs, stiffness_diagonal=kd)
+    tab = TabulatedBasis(breaks=x, coeffs=coeffs, stiffness_diagonal=kd)
+    # the kernel assumes M = I (eq. 2.35): check it by 6-point Gauss-Legendre on every piece
+    # (exact for the product of two quintics)
+    gx, gw = np.polynomial.legendre.leggauss(6)
+    pts = (x[:-1, None] + 0.5 * h * (gx[None, :] + 1.0)).ravel()
+    wts = (0.5 * h * gw[None, :]).ravel()
+    phi = tab.eval(np.clip(pts, 0.0, 1.0))
+    gram = (phi * wts[:, None]).T @ phi
+    off = float(np.max(np.abs(gram - np.eye(n))))
+    if off > 1e-6:
+        raise ValueError(
+            f"the basis is not orthonormal: max |int phi_i phi_j - delta_ij| = {off:.3g} (the "
+            "model assumes M = I, eq. 2.35; normalise the modes)"
+        )
+    return tab

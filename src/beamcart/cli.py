@@ -28,8 +28,6 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_RUN_FAILED = 1  # the integration stopped early (partial output written, marked)
 EXIT_USAGE = 2
-#: largest tuning curve ``beamcart tune --profile`` computes (points along the path)
-MAX_TUNING_POINTS = 1_000_000
 
 
 class UsageError(Exception):
@@ -203,6 +201,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if args.profile is None:
         if args.s is None:
             raise UsageError("tune needs --s (one cart state) or --profile (a whole path)")
+        if args.out:
+            raise UsageError("--out needs --profile (a single state is printed, not written)")
         t = tune(system, args.s, args.sdot, args.sddot, args.model)
         if args.json:
             print(json.dumps(t.to_dict(), indent=2))
@@ -220,15 +220,22 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     motion = Trapezoid()
     if not math.isfinite(args.dt) or args.dt <= 0:
         raise UsageError(f"--dt = {args.dt!r} must be a finite number > 0")
-    if motion.t_end / args.dt > MAX_TUNING_POINTS:
+    from .tuning import MAX_TUNING_POINTS
+
+    cap = MAX_TUNING_POINTS[args.model]
+    if motion.t_end / args.dt > cap:
         raise UsageError(
             f"--dt = {args.dt:g} gives {motion.t_end / args.dt:.3g} tuning points over the "
-            f"profile (t_end = {motion.t_end:g}); at most {MAX_TUNING_POINTS} are allowed "
+            f"profile (t_end = {motion.t_end:g}); the {args.model} tuning allows at most {cap} "
             "(raise --dt)"
         )
+    if args.dt > motion.t_end / 2:
+        raise UsageError(f"--dt = {args.dt:g} must be at most t_end / 2 = {motion.t_end / 2:g}")
     if args.out:
         check_output_path(args.out, args.force)  # before any work
     tt = np.arange(0.0, motion.t_end + 1e-9, args.dt)
+    if tt[-1] < motion.t_end - 1e-9:
+        tt = np.append(tt, motion.t_end)  # the curve always reaches the end of the profile
     curve = tuning_curve(system, motion, tt, args.model)
     if args.json or not args.out:
         print(
@@ -284,7 +291,8 @@ def _cmd_frequencies(args: argparse.Namespace) -> int:
 
     wq = check_real("--omega-q", args.omega_q, lo=0.0, lo_open=True, hi=1e6)
     wp = args.omega_p if args.omega_p is not None else 2.0 * wq
-    check_real("--omega-p", wp, lo=0.0, lo_open=True, hi=1e6)
+    check_real("--omega-p" if args.omega_p is not None else "--omega-p (default 2 x --omega-q)",
+               wp, lo=0.0, lo_open=True, hi=1e6)  # fmt: skip
     system = _system(args, omega_p=wp, omega_q=wq)
     f = frequencies(system, args.s, args.sdot, args.sddot, model="n_mode")
     if args.json:
@@ -484,6 +492,16 @@ def _add_plot(p: argparse.ArgumentParser) -> None:
     p.add_argument("--title", help="figure title (default: the file name)")
 
 
+def _is_beamcart_png(path: Path) -> bool:
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            return str(im.info.get("Software", "")).startswith("beamcart")
+    except Exception:
+        return False
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
     from .fileio import atomic_write
     from .result import Result
@@ -491,13 +509,16 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     src = Path(args.response)
     if not src.is_file():
         raise UsageError(f"{src}: no such file")
-    dest = Path(args.out) if args.out else src.with_suffix(".png")
+    dest = Path(args.out) if args.out else src.with_name(f"{src.stem}.replot.png")
     if dest.suffix.lower() != ".png":
         raise UsageError(f"--out {dest} must be a .png file")
-    if dest.exists() and not args.force:
-        raise UsageError(f"{dest} exists (use --force to replace it)")
     if dest.exists() and not dest.is_file():
         raise UsageError(f"--out {dest} exists and is not a file")
+    if dest.exists() and not args.force:
+        raise UsageError(f"{dest} exists (use --force to replace it)")
+    if dest.exists() and not _is_beamcart_png(dest):
+        raise UsageError(f"--out {dest} is not a figure beamcart made; --force will not replace it")
+    check_output_path(dest.parent / ".beamcart-plot-check", force=False, flag="--out")
     result = Result.from_netcdf(src)
     fig = result.plot(title=args.title or src.stem)
     from .version import __version__
@@ -568,6 +589,14 @@ COMMANDS: dict[
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, like every other beamcart error."""
+
+    def error(self, message: str) -> Any:
+        """Print ``beamcart: error: ...`` (one line) and exit with status 2."""
+        self.exit(EXIT_USAGE, f"beamcart: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the ``beamcart`` argument parser with one subcommand per entry of ``COMMANDS``.
 
@@ -579,7 +608,7 @@ def build_parser() -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="beamcart",
         description="Cantilever beam with a traversing spring-mass cart: simulation, tuning "
         "for internal resonance, spectral analysis.",
@@ -632,9 +661,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:  # validation inside the library: the message names the field
         print(f"beamcart: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("beamcart: interrupted", file=sys.stderr)
-        return 130
+    except RuntimeError as exc:  # a computation that stopped early where no partial result helps
+        print(f"beamcart: error: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except KeyboardInterrupt:  # commands that keep partial results handle it themselves
+        print("beamcart: interrupted (nothing was written)", file=sys.stderr)
+        return EXIT_RUN_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -415,6 +415,13 @@ class InternalResonanceController:
         gains, so a sweep over gains computes them once per process.
         """
         system = self.design_model(system)
+        from .tuning import check_tuning_points
+
+        check_tuning_points(
+            int(min(t_end, max(motion.t_end, 0.0)) / self.grid_dt) + 2,
+            self.tuning,
+            f"controller.grid_dt = {self.grid_dt:g} over the motion",
+        )
         key = (
             system.m,
             system.n_modes,

@@ -166,6 +166,23 @@ class Tableau:
             for p in range(1, max_order + 1)
         }
 
+    def stability_limits(self) -> tuple[float, float]:
+        """Where the propagated method stops being stable on the imaginary and negative real axes.
+
+        The stability function ``R(z) = 1 + z b^T (I - z A)^{-1} 1`` is scanned along
+        ``z = i y`` and ``z = -x``; a limit is the first point where ``|R|`` exceeds 1.01 (a
+        growth per step that no error controller lets through; RKF45 is weakly unstable,
+        ``|R(iy)| - 1 ~ 4e-5``, much closer to the origin, which its error control absorbs).
+
+        Returns
+        -------
+        imag, real : float
+            ``h * omega`` for an undamped oscillation and ``h * rate`` for a decay: a step
+        longer than ``limit / rate`` cannot be stable, so ``t_end * rate / limit`` is a lower
+        bound on the steps. DOP853: 5.97 and 6.40; RK45: 1.73 and 3.31; RKF45: 1.38 and 3.03.
+        """
+        return _stability_limits(self)
+
     def loop_arrays(self) -> LoopTableau:
         """Return the arrays the compiled loop reads (:class:`LoopTableau`).
 
@@ -174,6 +191,28 @@ class Tableau:
         LoopTableau
         """
         return _loop_arrays(self)
+
+
+_STABILITY_CACHE: dict[int, tuple[float, float]] = {}
+
+
+def _stability_limits(tab: Tableau) -> tuple[float, float]:
+    hit = _STABILITY_CACHE.get(id(tab))
+    if hit is not None:
+        return hit
+    s = tab.stages
+    eye, one = np.eye(s), np.ones(s)
+    ys = np.arange(1, 20001) * 1e-3  # up to 20
+
+    def first(zs: np.ndarray) -> float:
+        for z in zs:
+            if abs(1.0 + z * (tab.b @ np.linalg.solve(eye - z * tab.A, one))) > 1.01:
+                return float(abs(z))
+        return float(abs(zs[-1]))
+
+    out = (first(1j * ys), first(-ys))
+    _STABILITY_CACHE[id(tab)] = out
+    return out
 
 
 class LoopTableau(NamedTuple):

@@ -64,6 +64,16 @@ def _check_piecewise(breaks: np.ndarray, coeffs: np.ndarray, what: str) -> None:
         )
 
 
+def _store(obj: Any, **values: float) -> None:
+    """Set validated fields of a frozen profile: plain floats, ``-0.0`` as ``0.0``.
+
+    One run has one config hash: ``t1 = 100`` and ``t1 = 100.0``, ``np.int64(100)`` or a 0-d
+    array, ``s = -0.0`` and ``0.0`` all become the same field.
+    """
+    for k, v in values.items():
+        object.__setattr__(obj, k, float(v) + 0.0)
+
+
 class Motion:
     """Base class of cart-motion profiles: a validated piecewise polynomial s(t).
 
@@ -177,6 +187,7 @@ class Trapezoid(Motion):
         t1 = check_real("motion.t1", self.t1, lo=0.0, lo_open=True)
         t2 = check_real("motion.t2", self.t2, lo=t1)
         t3 = check_real("motion.t3", self.t3, lo=t2, lo_open=True)
+        _store(self, s0=s0, s1=s1, t1=t1, t2=t2, t3=t3)
         v = 2.0 * (s1 - s0) / (t3 + t2 - t1)
         a, d = v / t1, v / (t3 - t2)
         sa = s0 + 0.5 * a * t1**2
@@ -218,6 +229,7 @@ class ConstantDeceleration(Motion):
         s0 = check_real("motion.s0", self.s0, lo=0.0, hi=1.0)
         s1 = check_real("motion.s1", self.s1, lo=0.0, hi=1.0)
         T = check_real("motion.T", self.T, lo=0.0, lo_open=True)
+        _store(self, s0=s0, s1=s1, T=T)
         dist = s1 - s0
         self._set_piecewise([0.0, T], [[s0, 2.0 * dist / T, -dist / T**2]])
 
@@ -245,6 +257,7 @@ class Stationary(Motion):
 
     def __post_init__(self) -> None:
         s = check_real("motion.s", self.s, lo=0.0, hi=1.0)
+        _store(self, s=s)
         self._set_piecewise([0.0, 1.0], [[s, 0.0]])
 
     @property
@@ -275,10 +288,12 @@ class Tabulated(Motion):
 
     def __post_init__(self) -> None:
         try:
-            t = np.asarray(self.t, dtype=float).ravel()
-            s = np.asarray(self.s, dtype=float).ravel()
+            t = np.asarray(self.t, dtype=float)
+            s = np.asarray(self.s, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"motion.t / motion.s must be arrays of numbers ({exc})") from None
+        if t.ndim != 1 or s.ndim != 1:
+            raise ValueError("motion.t and motion.s must be flat lists of numbers")
         if t.size != s.size or t.size < 4:
             raise ValueError(
                 f"motion.t and motion.s need the same length >= 4 (got {t.size} and {s.size})"
@@ -289,8 +304,8 @@ class Tabulated(Motion):
             raise ValueError("motion.t must be strictly increasing")
         if self.bc not in ("clamped", "not-a-knot", "natural"):
             raise ValueError(f"motion.bc = {self.bc!r} is not one of clamped, not-a-knot, natural")
-        object.__setattr__(self, "t", tuple(t.tolist()))
-        object.__setattr__(self, "s", tuple(s.tolist()))
+        object.__setattr__(self, "t", tuple((t + 0.0).tolist()))
+        object.__setattr__(self, "s", tuple((s + 0.0).tolist()))
         spl = CubicSpline(t, s, bc_type=self.bc)
         # scipy stores descending powers c[3-j, k]; convert to ascending (pieces, order)
         coeffs = spl.c[::-1].T.copy()

@@ -58,7 +58,7 @@ def check_real(
         value, int | float | np.integer | np.floating
     ):
         raise ValueError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    v = float(value)
+    v = float(value) + 0.0  # a plain float; -0.0 becomes 0.0 (one value, one hash)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {v!r}")
     lo_bad = lo is not None and (v <= lo if lo_open else v < lo)

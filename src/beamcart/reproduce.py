@@ -555,6 +555,10 @@ def run_cases(
         say(f"simulating {case.name}")
         cfg = case.config(solver)
         r = cfg.simulate()
+        if not r.complete:  # a figure or a number from a cut-short run would mislead
+            if r.stats.message.startswith("interrupted"):
+                raise KeyboardInterrupt
+            raise RuntimeError(f"case {case.name} stopped early: {r.stats.message}")
         results[case.name] = r
         entry: dict[str, Any] = {
             "title": case.title,

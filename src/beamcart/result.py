@@ -50,6 +50,7 @@ def run_record(
     initial: Initial,
     controller: dict[str, Any],
     solver: SolverOptions,
+    basis: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Return the canonical inputs of one run (what its hash covers).
 
@@ -65,19 +66,26 @@ def run_record(
         The controller's config form (with its design model only if it differs from the plant).
     solver : SolverOptions
         With ``t_end`` resolved.
+    basis : dict, optional
+        What identifies a user-supplied basis (its type and the hash of its table); absent for
+        the default clamped-free modes.
 
     Returns
     -------
     dict
-        ``{"system", "motion", "initial", "controller", "solver"}``, each in config form.
+        ``{"system", "motion", "initial", "controller", "solver"}``, each in config form, and
+        ``"basis"`` for a user basis.
     """
-    return {
+    out = {
         "system": system.to_dict(),
         "motion": motion.to_dict(),
         "initial": initial.to_dict(),
         "controller": controller,
         "solver": solver.to_dict(),
     }
+    if basis is not None:
+        out["basis"] = basis
+    return out
 
 
 def run_digest(
@@ -86,19 +94,20 @@ def run_digest(
     initial: Initial,
     controller: dict[str, Any],
     solver: SolverOptions,
+    basis: dict[str, Any] | None = None,
 ) -> str:
     """SHA-256 of :func:`run_record` (:func:`beamcart.fileio.digest`).
 
     Parameters
     ----------
-    system, motion, initial, controller, solver
+    system, motion, initial, controller, solver, basis
         As :func:`run_record`.
 
     Returns
     -------
     str
     """
-    return digest(run_record(system, motion, initial, controller, solver))
+    return digest(run_record(system, motion, initial, controller, solver, basis))
 
 
 @dataclass(frozen=True)

@@ -63,10 +63,11 @@ H_FLOOR_REL = 1e-13
 MAX_CONTROL_SAMPLES = 10_000_000
 #: target wall time of one compiled call of the loop (progress and Ctrl-C are served between)
 CHUNK_SECONDS = 0.1
-#: an explicit pair needs h <= STABILITY_RANGE / rate on the stiffest rate of the system (a
-#: generous bound: DOP853's stability interval on the imaginary axis is about 4.3-6; RKF45's and
-#: RK45's are smaller), so t_end * rate / STABILITY_RANGE is a lower bound on the steps needed
-STABILITY_RANGE = 10.0
+#: accuracy, not stability, limits the step on a resolved oscillation: measured h * omega =
+#: ACCURACY_STEP * rtol^(1/(q+1)) (DOP853 at rtol 1e-8 on an excited q spring: 0.25); runs
+#: whose estimate exceeds the budget by REFUSE_FACTOR are refused (they cannot finish)
+ACCURACY_STEP = 2.5
+REFUSE_FACTOR = 10.0
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
@@ -148,6 +149,21 @@ def validate_inputs(
             f"t_end = {t_end:g} runs past the end of the motion profile ({motion.t_end:g}), "
             "which does not end at rest; extend the profile or shorten t_end"
         )
+    if controller is not None:
+        for name in ("to_dict", "update" if is_sampled(controller) else "schedule"):
+            if not callable(getattr(controller, name, None)):
+                raise ValueError(f"controller.{name} must be a method, got {controller!r}")
+        try:
+            d = controller.to_dict()
+            from .fileio import canonical_json
+
+            canonical_json(d)
+        except Exception as exc:
+            raise ValueError(
+                f"controller.to_dict() must return a JSON-able dict ({type(exc).__name__}: {exc})"
+            ) from None
+        if not isinstance(d, dict):
+            raise ValueError(f"controller.to_dict() must return a dict, got {d!r}")
     if controller is not None and is_sampled(controller):
         from .params import check_real
 
@@ -226,15 +242,51 @@ def check_feasible(kernel: Kernel, t_end: float, options: SolverOptions, sampled
             f"steps over t_end = {t_end:g}, more than max_steps = {options.max_steps}; raise "
             "max_step or max_steps, or shorten t_end"
         )
-    rate, what = stiffest_rate(kernel, t_end, sampled)
-    need = t_end * rate / STABILITY_RANGE
-    if need > options.max_steps:
+    need_stab, need_acc, rate, what = step_estimate(kernel, t_end, options, sampled)
+    if need_stab > options.max_steps or need_acc > REFUSE_FACTOR * options.max_steps:
         raise ValueError(
             f"the system is too stiff for an explicit method within max_steps = "
             f"{options.max_steps}: {what} has rate {rate:.3g} per unit time, so {options.method} "
-            f"needs at least ~{need:.3g} steps over t_end = {t_end:g}; lower that stiffness "
-            "(e.g. a smaller omega_q or damping gain), shorten t_end, or raise max_steps"
+            f"needs at least {need_stab:.3g} steps for stability and about {need_acc:.3g} for "
+            f"rtol = {options.rtol:g} over t_end = {t_end:g}; lower that stiffness (e.g. a "
+            "smaller omega_q or damping gain), shorten t_end, or raise max_steps"
         )
+
+
+def step_estimate(
+    kernel: Kernel, t_end: float, options: SolverOptions, sampled: bool
+) -> tuple[float, float, float, str]:
+    """Estimate the steps a run needs: a stability lower bound and an accuracy estimate.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        The model with its schedule.
+    t_end : float
+        End of the run.
+    options : SolverOptions
+        Method and tolerance.
+    sampled : bool
+        Whether the controller is sampled-data.
+
+    Returns
+    -------
+    stability, accuracy : float
+        ``t_end * rate / limit`` with the method's stability limit
+        (:meth:`beamcart.integrate.Tableau.stability_limits`; imaginary axis for oscillations,
+        real axis for damping rates), and ``t_end * rate / (ACCURACY_STEP rtol^(1/(q+1)))``.
+    rate : float
+        The fastest rate (:func:`stiffest_rate`).
+    what : str
+        Its source.
+    """
+    tab = TABLEAUX[options.method]
+    rate, what = stiffest_rate(kernel, t_end, sampled)
+    imag, real = tab.stability_limits()
+    limit = real if what.startswith("the damping") else imag
+    need_stab = t_end * rate / limit
+    h_acc = ACCURACY_STEP * options.rtol ** (1.0 / (tab.error_order + 1))
+    return need_stab, t_end * rate / h_acc, rate, what
 
 
 def check_initial_state(kernel: Kernel, y0: np.ndarray) -> None:
@@ -392,10 +444,23 @@ def _measure(kernel: Kernel, motion: Motion, t: float, y: np.ndarray) -> Measure
 def _apply_gains(run: _Run, ctl: Any, system: System, motion: Motion) -> bool:
     """Ask a sampled controller for gains at ``run.t``; False (and a message) if unusable."""
     c0 = time.perf_counter()
-    g = ctl.update(_measure(run.kernel, motion, run.t, run.y))
-    run.control_time += time.perf_counter() - c0
+    try:
+        g = ctl.update(_measure(run.kernel, motion, run.t, run.y))
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:  # the run so far is kept, marked incomplete, with the reason
+        run.message = (
+            f"the controller's update() raised {type(exc).__name__} at t = {run.t:.6g}: {exc}"
+        )
+        return False
+    finally:
+        run.control_time += time.perf_counter() - c0
     if not isinstance(g, Gains):
-        raise ValueError(f"a sampled controller's update() must return beamcart.Gains, got {g!r}")
+        run.message = (
+            f"the controller's update() returned {g!r} at t = {run.t:.6g}; it must return "
+            "beamcart.Gains"
+        )
+        return False
     try:
         check_effective_stiffness(system, g.kp, g.kq, f" (returned at t = {run.t:.6g})")
     except ValueError as exc:
@@ -577,6 +642,19 @@ def _run_scipy(
         run.message = f"interrupted by the user at t = {run.t:.6g}"
 
 
+def _basis_record(kernel: Kernel, basis: Any) -> dict[str, Any] | None:
+    """Describe a user basis for the run hash (None for the default clamped-free modes)."""
+    if basis is None:
+        return None
+    from .fileio import digest
+
+    d = kernel.data
+    return {
+        "type": f"{type(basis).__module__}.{type(basis).__qualname__}",
+        "table_sha256": digest([d.bb.tolist(), d.bc.ravel().tolist(), d.stiff.tolist()]),
+    }
+
+
 def _gain_history(run: _Run, t_end: float) -> tuple[np.ndarray, np.ndarray]:
     """Return the held gains of a sampled run as a piecewise-constant schedule (four channels)."""
     times = [u[0] for u in run.updates]
@@ -663,6 +741,11 @@ def simulate(
         gains = ctl.schedule(system, motion, t_end_)
         kernel = make_kernel(system, motion, gains, kdp=ctl.kdp, kdq=ctl.kdq, basis=basis)
     tip1 = float(kernel.data.tip[0])
+    if basis is not None and abs(tip1) < 1e-9 and initial.tip != 0.0:
+        raise ValueError(
+            f"the basis's first mode vanishes at x = 1 (phi_1(1) = {tip1:.3g}), so initial.tip "
+            f"= {initial.tip:g} cannot set its amplitude; use initial.tip = 0"
+        )
     y0 = initial.state(system, tip_value=2.0 if basis is None else tip1)
     check_feasible(kernel, t_end_, opts, sampled)
     check_initial_state(kernel, y0)
@@ -716,5 +799,7 @@ def simulate(
         stats=stats,
         diag=diag,
         options=opts,
-        config_sha256=run_digest(system, motion, initial, ctl.to_dict(), opts),
+        config_sha256=run_digest(
+            system, motion, initial, ctl.to_dict(), opts, basis=_basis_record(kernel, basis)
+        ),
     )

@@ -339,6 +339,36 @@ def _curve(coord: str, x: np.ndarray, items: list[Tuning], model: str) -> Tuning
     )
 
 
+#: Most cart states one tuning curve may have, per tuning model: the one-mode tuning is batched
+#: (~0.25 ms a point), the n-mode one solved point by point (~3 ms a point); both caps are ~30 s.
+MAX_TUNING_POINTS = {"one_mode": 100_000, "n_mode": 10_000}
+
+
+def check_tuning_points(n: int, model: str, what: str = "the tuning grid") -> None:
+    """Refuse a tuning curve too long to finish in reasonable time (:data:`MAX_TUNING_POINTS`).
+
+    Parameters
+    ----------
+    n : int
+        Number of cart states.
+    model : str
+        Tuning model.
+    what : str
+        How the caller names the grid (for the message).
+
+    Raises
+    ------
+    ValueError
+        With the count, the cap and the fix.
+    """
+    cap = MAX_TUNING_POINTS.get(model, MAX_TUNING_POINTS["n_mode"])
+    if n > cap:
+        raise ValueError(
+            f"{what} has {n} points; the {model} tuning allows at most {cap} (about 30 s): "
+            "use a coarser grid (controller.grid_dt, or tune --dt)"
+        )
+
+
 def tuning_curve(
     system: System, motion: Motion, t: np.ndarray, model: str = "one_mode"
 ) -> TuningCurve:
@@ -366,6 +396,7 @@ def tuning_curve(
         As :func:`tune`.
     """
     t = np.asarray(t, dtype=float)
+    check_tuning_points(t.size, model)
     s, sd, sdd = motion(t)
     if model == "one_mode":
         wq, w2, w3 = _tune_one_mode(system, np.atleast_1d(s), np.atleast_1d(sd), np.atleast_1d(sdd))
