@@ -73,3 +73,15 @@ def test_si_conversion():
 def test_physical_validation():
     with pytest.raises(ValueError, match="modulus"):
         Physical(length=1, area=1, density=1, inertia=1, modulus=-1, mass=1, k_p=1, k_q=1)
+
+
+def test_physical_values_that_overflow_are_a_valueerror():
+    import pytest
+
+    tiny = dict(length=1e-300, area=1e-300, density=1.0, inertia=1e-300, modulus=1.0, mass=1.0,
+                k_p=1.0, k_q=1.0)  # fmt: skip
+    with pytest.raises(ValueError, match="no finite time or mass scale"):
+        Physical(**tiny).to_system()
+    huge = dict(tiny, length=1e200, area=1e200, density=1e200)
+    with pytest.raises(ValueError, match="no finite time or mass scale"):
+        Physical(**huge).scales()

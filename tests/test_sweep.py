@@ -539,3 +539,23 @@ def test_unreachable_scheduler_is_refused_quickly_and_writes_nothing(tmp_path, c
     assert not out.exists()
     assert main(["sweep", str(spec), "--out", str(out), "--scheduler", "nonsense"]) == 2
     assert "must look like tcp://host:port" in capsys.readouterr().err
+
+
+def test_damaged_run_records_are_run_again_and_bad_state_is_one_line(tmp_path, capsys):
+    spec = _spec(tmp_path)
+    out = tmp_path / "o"
+    assert main(["sweep", str(spec), "--out", str(out), "--executor", "serial", "-q"]) == 0
+    table = (out / "table.csv").read_text()
+    recs = sorted((out / "runs").glob("*.json"))
+    recs[0].write_text("{}")
+    recs[1].write_text("garbage")
+    assert main(["sweep", str(spec), "--out", str(out), "--executor", "serial"]) == 0
+    assert "2 to run" in capsys.readouterr().err
+    assert (out / "table.csv").read_text() == table
+    (out / "sweep.json").write_text('{"sha256": 5}')
+    assert main(["sweep", str(spec), "--out", str(out), "--executor", "serial"]) == 2
+    assert "not a readable beamcart sweep record" in capsys.readouterr().err
+    empty = tmp_path / "e.toml"
+    empty.write_text("runs = []\n[base.system]\nm = 1.0\n")
+    assert main(["sweep", str(empty), "--out", str(tmp_path / "e"), "--executor", "serial"]) == 2
+    assert "is empty" in capsys.readouterr().err

@@ -235,9 +235,18 @@ class Physical:
             ``l`` [m], ``tau = sqrt(rho A l^4 / (E I_z))`` [s] and ``rho A l`` [kg].
         """
         l = self.length
-        rho_a = self.density * self.area
-        tau = math.sqrt(rho_a * l**4 / (self.modulus * self.inertia))
-        return Scales(length=l, time=tau, mass=rho_a * l)
+        try:
+            rho_a = self.density * self.area
+            tau = math.sqrt(rho_a * l**4 / (self.modulus * self.inertia))
+            mass = rho_a * l
+        except (ZeroDivisionError, OverflowError):
+            tau = mass = math.nan
+        if not all(math.isfinite(v) and v > 0 for v in (tau, mass)):
+            raise ValueError(
+                "the physical values give no finite time or mass scale (tau = sqrt(rho A l^4 / "
+                "(E I)), rho A l): they over- or underflow double precision; check the units"
+            )
+        return Scales(length=l, time=tau, mass=mass)
 
     def to_system(self, *, n_modes: int = 4, formulation: str = "lagrangian") -> System:
         """Convert to the nondimensional :class:`System` (eq. 2.1).

@@ -254,6 +254,8 @@ def load_sweep(path: str | Path) -> Sweep:
         if not isinstance(listed, list) or not all(isinstance(r, dict) for r in listed):
             raise ConfigError(f"{path}: [[runs]] must be a list of tables of overrides")
         runs = tuple(dict(r) for r in listed)
+        if not runs:
+            raise ConfigError(f"{path}: [[runs]] is empty: a sweep needs at least one run")
     opts = data.get("sweep", {})
     if not isinstance(opts, dict):
         raise ConfigError(f"{path}: [sweep] must be a table (allowed key: batch_size)")
@@ -315,6 +317,16 @@ def _init_worker(stop: Any) -> None:
         os.kill(os.getpid(), signal.SIGINT)  # handled in the main thread, between chunks
 
     threading.Thread(target=relay, name="beamcart-sweep-stop", daemon=True).start()
+    parent = os.getppid()
+
+    def orphaned() -> None:
+        # the sweep process was killed (kill -9 runs no cleanup): do not go on computing runs
+        # nobody collects; the records written so far stay and a rerun resumes
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=orphaned, name="beamcart-sweep-orphan", daemon=True).start()
 
 
 def _in_main_thread() -> bool:
@@ -496,6 +508,15 @@ def _nondim_names(sweep: Sweep, parsed: list[RunConfig]) -> list[str]:
     return names
 
 
+def _valid_record(path: Path) -> bool:
+    """Tell whether ``path`` is a complete run record (a damaged one is run again)."""
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(rec, dict) and isinstance(rec.get("row"), dict)
+
+
 def _collect(
     sweep: Sweep, parsed: list[RunConfig], hashes: list[str], runs_dir: Path
 ) -> list[dict[str, Any]]:
@@ -647,7 +668,15 @@ def run_sweep(
     hashes = [p.digest() for p in parsed]
     spec_file = out / "sweep.json"
     if spec_file.exists():
-        old = json.loads(spec_file.read_text())
+        try:
+            old = json.loads(spec_file.read_text(encoding="utf-8"))
+            if not isinstance(old, dict) or not isinstance(old.get("sha256"), str):
+                raise ValueError("no spec hash")
+        except (OSError, ValueError) as exc:
+            raise ValueError(
+                f"{spec_file} is not a readable beamcart sweep record ({exc}); use another "
+                "--out, or remove the folder if it is a damaged sweep of yours"
+            ) from None
         if old.get("sha256") != spec_sha:
             raise ValueError(
                 f"{out} holds a different sweep (spec hash {old.get('sha256', '?')[:12]}"
@@ -669,12 +698,12 @@ def run_sweep(
         atomic_write(spec_file, lambda tmp: tmp.write_text(text))
 
     def n_done() -> int:
-        return sum(_run_file(runs_dir, i, h).exists() for i, h in enumerate(hashes))
+        return sum(_valid_record(_run_file(runs_dir, i, h)) for i, h in enumerate(hashes))
 
     todo = [
         (i, c)
         for i, (c, h) in enumerate(zip(configs, hashes, strict=True))
-        if not _run_file(runs_dir, i, h).exists()
+        if not _valid_record(_run_file(runs_dir, i, h))  # damaged records run again
     ]
     done0 = len(configs) - len(todo)
     say(
