@@ -151,15 +151,19 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         return EXIT_OK
     cfg = _load(args.config)
     _log(args, f"{args.config}: ok (t_end = {cfg.t_end:g}, sha256 {cfg.digest()[:12]})")
-    if "physical" not in head:
-        defaults = [
-            f"[{sec}] {key} = {val!r}"
-            for sec, table in cfg.to_dict().items()
-            for key, val in table.items()
-            if key not in (head.get(sec) or {}) and key != "kind"
-        ]
-        if defaults:
-            _log(args, "defaults used: " + "; ".join(defaults))
+    from .config import si_unit
+
+    si = "physical" in head
+    defaults = [
+        f"[{sec}] {key} = {val!r}"
+        + (" (nondimensional: not converted from SI)" if si and si_unit(sec, key) else "")
+        for sec, table in cfg.to_dict().items()
+        if not (si and sec == "system")
+        for key, val in table.items()
+        if key not in (head.get(sec) or {}) and key != "kind"
+    ]
+    if defaults:
+        _log(args, "defaults used: " + "; ".join(defaults))
     return EXIT_OK
 
 

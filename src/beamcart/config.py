@@ -554,7 +554,10 @@ def reference_markdown() -> str:
         "`tests/test_config.py` fails if this page and the code disagree. Every key is "
         "optional unless marked required; unknown sections and keys are errors. A config needs "
         "`[system]` (nondimensional, eq. 2.1) or `[physical]` (SI: then every key with an SI "
-        "unit below is read in that unit and converted).",
+        "unit below is read in that unit and converted). The column 'SI unit' applies only to "
+        "configs with `[physical]`. Defaults are the nondimensional values of the thesis and are "
+        "not converted: an SI config should set every time and length it relies on (`beamcart "
+        "validate` lists the defaults a config uses).",
         "",
         "## [system]",
         "",
