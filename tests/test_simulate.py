@@ -196,3 +196,14 @@ def test_netcdf_round_trip_gives_the_same_result(tmp_path):
         assert ds["tip"].encoding.get("zlib") or ds["tip"].encoding.get("compression")
     with pytest.raises(ValueError, match="cannot read"):
         bc.load(tmp_path / "missing.nc")
+
+
+@pytest.mark.parametrize("backend", ["fast", "scipy"])
+def test_a_singular_trial_stage_only_rejects_the_step(backend):
+    """15-16 modes, m = 1, s = 0.9, tip 1e-3 used to stop at t = 0 blaming the slope (#10, 15a)."""
+    r = bc.simulate(
+        bc.System(m=1.0, n_modes=16), bc.Stationary(0.9), bc.Initial(tip=1e-3), t_end=2.0,
+        backend=backend,
+    )  # fmt: skip
+    assert r.complete, r.stats.message
+    assert r.t[-1] == 2.0
