@@ -15,7 +15,14 @@ from pathlib import Path
 import pytest
 
 from beamcart.cli import main
-from beamcart.fileio import OutputDir, OutputError, atomic_write, check_output_path, digest
+from beamcart.fileio import (
+    BUILDING_MARKER,
+    OutputDir,
+    OutputError,
+    atomic_write,
+    check_output_path,
+    digest,
+)
 
 CFG = """
 [system]
@@ -198,10 +205,14 @@ def test_stale_cleanup_removes_only_beamcart_temp_folders_of_dead_processes(tmp_
     old = tmp_path / f".other.tmp-{dead}-old"  # its destination 'other' is missing: keep it
     user = tmp_path / f".mine.tmp-{dead}-notes"  # not a name beamcart gives
     live = tmp_path / f".out.tmp-{os.getpid()}-zzzz9999"
-    for d in (ours, old, user, live):
+    mine = tmp_path / f".notes.tmp-{dead}-zyxw9876"  # beamcart's name, but not beamcart's
+    for d in (ours, old, user, live, mine):
         d.mkdir()
+    (ours / BUILDING_MARKER).touch()  # what a killed OutputDir leaves
+    (ours / "response.nc").write_text("partial")
+    (mine / "thesis.tex").write_text("years of work")
     assert clean_stale(tmp_path) == [ours]
-    assert old.exists() and user.exists() and live.exists()
+    assert old.exists() and user.exists() and live.exists() and mine.exists()
 
 
 def test_force_refuses_to_delete_the_users_files_inside_a_beamcart_folder(tmp_path, capsys):

@@ -51,6 +51,8 @@ __all__ = [
 MARKERS = ("summary.json", "sweep.json", "tuning.nc")
 
 
+#: file inside a folder :class:`OutputDir` is building (removed when it is committed)
+BUILDING_MARKER = ".beamcart-building"
 #: the names of atomic_write's temporary files
 _TMP_FILE = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
 #: the names of beamcart's temporary folders (``tempfile.mkdtemp`` adds 8 characters)
@@ -432,6 +434,8 @@ class OutputDir:
         # namespace, where our pid means nothing) sees that the folder is in use
         self._lock_fd: int | None = os.open(self.tmp, os.O_RDONLY)
         fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        # marks the folder as ours until it is committed: clean_stale removes only such folders
+        (self.tmp / BUILDING_MARKER).touch()
 
     def path(self, name: str) -> Path:
         """Path of ``name`` inside the folder being built.
@@ -460,6 +464,7 @@ class OutputDir:
             If the destination was filled by someone else meanwhile (and ``force`` is not set,
             or it is not beamcart's): the result is kept under a name the message gives.
         """
+        (self.tmp / BUILDING_MARKER).unlink(missing_ok=True)  # a finished folder: no marker
         with _locked(self.dest.parent):
             conflict = None
             if self.dest.exists() and not (self.dest.is_dir() and not any(self.dest.iterdir())):
@@ -495,7 +500,11 @@ class OutputDir:
             else:  # no renameat2: two renames (the old folder is kept if killed between)
                 old = self.dest.with_name(f".{self.dest.name}.tmp-{os.getpid()}-old")
                 os.rename(self.dest, old)
-                os.rename(self.tmp, self.dest)
+                try:
+                    os.rename(self.tmp, self.dest)
+                except OSError:
+                    os.rename(old, self.dest)  # put the previous result back
+                    raise
                 shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(self.tmp, self.dest)  # onto nothing, or onto an empty folder
@@ -559,8 +568,11 @@ def clean_stale(folder: Path) -> list[Path]:
     Returns
     -------
     list of Path
-        The folders removed. Only names beamcart gives its temporary folders are considered:
-        ``.<name>.tmp-<pid>-<8 characters of mkdtemp>`` and ``.<name>.tmp-<pid>-old``. Every
+        The folders removed. Only folders with the names beamcart gives its temporary folders
+        (``.<name>.tmp-<pid>-<8 characters of mkdtemp>``), of a process that is gone, not locked,
+        and holding :data:`BUILDING_MARKER` (or empty) are removed; ``.<name>.tmp-<pid>-old``
+        (a previous result moved aside) only if it is a beamcart folder whose destination is
+        back in place. Every
         command that writes an output folder cleans its parent folder, whatever the name of the
         folder it writes.
     """
@@ -576,10 +588,15 @@ def clean_stale(folder: Path) -> list[Path]:
             continue  # in use
         if p.name.endswith("-old"):
             # the previous folder, moved aside by a commit that was killed before it finished:
-            # keep it unless its destination is back in place
+            # keep it unless its destination is back in place (and it is beamcart's)
             dest = p.with_name(p.name[1:].rsplit(".tmp-", 1)[0])
-            if not dest.exists():
+            if not dest.exists() or not is_beamcart_folder(p):
                 continue
+        elif not (p / BUILDING_MARKER).is_file():
+            with contextlib.suppress(OSError):
+                p.rmdir()  # only if empty (killed before its marker): nothing can be lost
+                removed.append(p)
+            continue
         shutil.rmtree(p, ignore_errors=True)
         removed.append(p)
     return removed
