@@ -142,8 +142,8 @@ def table() -> str:
     lines.append(
         f"\nTuned Set 2 (same damping, same tolerances: rtol = {tuned.stats.rtol:g}, atol = "
         f"{tuned.stats.atol:g}): tip envelope {sm['tip']['envelope']['200']:.3g} at t = 200, "
-        f"{sm['tip']['envelope']['400']:.1e} at t = 400 (below the noise floor "
-        f"{metrics.noise_floor(tuned):.0e} = 10 atol), settling at t = "
+        f"below the noise floor {metrics.noise_floor(tuned):.0e} = 10 atol at t = 400, "
+        "settling at t = "
         f"{sm['tip']['settling_time']:.1f}."
     )
     return "\n".join(lines)

@@ -352,8 +352,8 @@ def chapter4_table() -> str:
             f"| Fig. 4.21: Set 4 suppresses quickly | q settles (5 %) at t = {tq:.1f}, with the "
             f"cart still at the root (s = {s_at:.4f}, phi_1(s) = {phi:.1e}): q's own damper "
             "(K_dq = 0.9) removes the energy, not a transfer to the beam; beam and p never hold "
-            f"more than {max(beam4, p4):.0e} of E(0); tip envelope "
-            f"{s4['tip']['envelope']['200']:.1e} at t = 200, below the noise floor {floor:.0e} "
+            f"more than {max(beam4, p4):.0e} of E(0); tip envelope at t = 200 below the noise "
+            f"floor {floor:.0e} "
             "| yes, but not by internal resonance (see below) |",
             "| Central claim: tuned + damped beats the same damping detuned | see section 7 | "
             "yes, against five detuned controls |",
@@ -391,10 +391,7 @@ def suppression_table() -> str:
 
     def ratio(cmp: dict[str, Any]) -> str:
         if cmp["at_noise_floor"]:
-            return (
-                f">= {cmp['lower_bound']:.1e} (tuned {cmp['tuned']:.1e} below the floor "
-                f"{cmp['noise_floor']:.0e})"
-            )
+            return f">= {cmp['lower_bound']:.1e} (tuned below the floor {cmp['noise_floor']:.0e})"
         return f"{cmp['ratio']:.3g}"
 
     def settle(x: float | None) -> str:
@@ -491,6 +488,11 @@ class _Flipped:
         return self.inner.k**4
 
 
+def _agreement(d: float, rtol: float) -> str:
+    """A relative deviation between two integrations; below rtol it is noise, so give the bound."""
+    return f"< {rtol:g} (rtol: agreement at the noise floor)" if d < rtol else f"{d:.1e}"
+
+
 def seams_table() -> str:
     """The plug-in points of issue #9 measured: each against the path it generalises."""
     from beamcart.basis import tabulate
@@ -528,7 +530,7 @@ def seams_table() -> str:
     dev = float(np.max(np.abs(alt.tip - ref.tip)) / np.max(np.abs(ref.tip)))
     rows.append(
         "| basis seam in a simulation | tip through the tabulated path vs the closed form, "
-        f"rtol 1e-10, relative to the tip amplitude | {dev:.1e} |"
+        f"rtol 1e-10, relative to the tip amplitude | {_agreement(dev, 1e-10)} |"
     )
     g = bc.Gains(kp=3.0, kq=1.0, kdp=0.3, kdq=0.2)
     plant = bc.System(m=1.0, omega_p=12.0, omega_q=8.0)
@@ -552,7 +554,8 @@ def seams_table() -> str:
         d = float(np.max(np.abs(zoh.tip - sched.tip)) / np.max(np.abs(sched.tip)))
         rows.append(
             f"| sampled-data controller ({backend}) | constant gains every 0.5 vs the same gains "
-            f"as a schedule, tip, relative, rtol 1e-9 | {d:.1e} ({zoh.stats.steps} vs "
+            f"as a schedule, tip, relative, rtol 1e-9 | {_agreement(d, 1e-9)} "
+            f"({zoh.stats.steps} vs "
             f"{sched.stats.steps} steps) |"
         )
     ir = bc.InternalResonanceController(kdp=0.3, kdq=0.3)
@@ -581,7 +584,7 @@ def seams_table() -> str:
         d = float(np.max(np.abs(f.tip - r.tip)) / np.max(np.abs(r.tip)))
         rows.append(
             f"| tableau as data: {method} | compiled loop vs SciPy, same tableau: tip, relative; "
-            f"accepted steps | {d:.1e}; {f.stats.steps} vs {r.stats.steps} |"
+            f"accepted steps | {_agreement(d, 1e-8)}; {f.stats.steps} vs {r.stats.steps} |"
         )
     return "\n".join(rows)
 

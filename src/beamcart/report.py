@@ -101,8 +101,8 @@ def _ratio_cell(cmp: dict[str, Any]) -> str:
     """Format a suppression ratio, or its lower bound and floor when the tuned value is noise."""
     if cmp["at_noise_floor"]:
         return (
-            f"&ge;&nbsp;{cmp['lower_bound']:.1e} <small>(tuned envelope {cmp['tuned']:.1e} is "
-            f"below the noise floor {cmp['noise_floor']:.0e} = 10 atol)</small>"
+            f"&ge;&nbsp;{cmp['lower_bound']:.1e} <small>(the tuned envelope is below the noise "
+            f"floor {cmp['noise_floor']:.0e} = 10 atol)</small>"
         )
     return _fmt(cmp["ratio"])
 
