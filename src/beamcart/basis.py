@@ -28,6 +28,7 @@ two derivatives exact at the nodes) that the same compiled routine evaluates as 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -213,6 +214,22 @@ def mode_table(k: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _eval_at(
+    x: float | np.ndarray, derivative: int, n: int, table: Callable[[np.ndarray], np.ndarray]
+) -> np.ndarray:
+    """Check ``x`` and ``derivative``; ``table(flat)`` gives (3, len(flat), n) mode values."""
+    if derivative not in (0, 1, 2):
+        raise ValueError(f"derivative = {derivative!r} must be 0, 1 or 2")
+    xa = np.asarray(x, dtype=float)
+    flat = np.atleast_1d(xa).ravel()
+    if flat.size == 0:
+        raise ValueError("x is empty: give at least one position along the beam")
+    if not np.all(np.isfinite(flat)) or flat.min() < 0.0 or flat.max() > 1.0:
+        raise ValueError("x must lie in [0, 1] (positions along the beam, units of l)")
+    values = table(flat)[derivative]
+    return values[0] if xa.ndim == 0 else values.reshape((*xa.shape, n))
+
+
 @dataclass(frozen=True)
 class Basis:
     """A set of Galerkin shape functions on ``[0, 1]``.
@@ -253,14 +270,7 @@ class Basis:
         ValueError
             If ``derivative`` is not 0, 1 or 2, or ``x`` is not finite or leaves [0, 1].
         """
-        if derivative not in (0, 1, 2):
-            raise ValueError(f"derivative = {derivative!r} must be 0, 1 or 2")
-        xa = np.asarray(x, dtype=float)
-        flat = np.atleast_1d(xa).ravel()
-        if not np.all(np.isfinite(flat)) or flat.min() < 0.0 or flat.max() > 1.0:
-            raise ValueError("x must lie in [0, 1] (positions along the beam, units of l)")
-        table = mode_table(self.k, flat)[derivative]
-        return table[0] if xa.ndim == 0 else table.reshape((*xa.shape, self.n))
+        return _eval_at(x, derivative, self.n, lambda flat: mode_table(self.k, flat))
 
     def values(self, x: float | np.ndarray) -> np.ndarray:
         """phi_i(x)."""
@@ -365,14 +375,7 @@ class TabulatedBasis:
         ValueError
             If ``derivative`` is not 0, 1 or 2, or ``x`` is not finite or leaves [0, 1].
         """
-        if derivative not in (0, 1, 2):
-            raise ValueError(f"derivative = {derivative!r} must be 0, 1 or 2")
-        xa = np.asarray(x, dtype=float)
-        flat = np.atleast_1d(xa).ravel()
-        if not np.all(np.isfinite(flat)) or flat.min() < 0.0 or flat.max() > 1.0:
-            raise ValueError("x must lie in [0, 1] (positions along the beam, units of l)")
-        table = pp_table(self.breaks, self.coeffs, flat)[derivative]
-        return table[0] if xa.ndim == 0 else table.reshape((*xa.shape, self.n))
+        return _eval_at(x, derivative, self.n, lambda f: pp_table(self.breaks, self.coeffs, f))
 
     def stiffness(self) -> np.ndarray:
         """Diagonal of the stiffness matrix (copied from the source basis)."""
