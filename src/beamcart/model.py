@@ -384,14 +384,19 @@ def energy_parts_into(t, y, data, work, out) -> None:
         Output, shape ``(4,)`` at least: beam (kinetic + strain), p-mass, q-mass and coupling
         energies.
     """
-    par = data.par
-    n = data.stiff.size
-    m = par[P_M]
     _sd, _sdd, th, vt, _a1, _c2 = frame(t, y, data, work)
+    _energy_at_frame(y, data.par, data.stiff, th, vt, out)
+
+
+@njit(cache=True)
+def _energy_at_frame(y, par, stiff, th, vt, out) -> None:
+    """:func:`energy_parts_into` once :func:`frame` has run (its ``th``, ``vt``)."""
+    n = stiff.size
+    m = par[P_M]
     eb = 0.0
     for i in range(n):
         ald = y[n + 4 + i]
-        eb += 0.5 * ald * ald + 0.5 * data.stiff[i] * y[2 + i] * y[2 + i]
+        eb += 0.5 * ald * ald + 0.5 * stiff[i] * y[2 + i] * y[2 + i]
     pd = y[n + 2]
     qd = y[n + 3]
     dp = y[0] - par[P_PE]
@@ -422,11 +427,15 @@ def power_parts(t, y, data, work, out) -> None:
     out : numpy.ndarray
         Output, shape ``(2,)`` at least.
     """
-    par = data.par
-    gv = work.gv
-    n = data.stiff.size
-    m = par[P_M]
     sd, sdd, th, vt, a1, c2 = frame(t, y, data, work)
+    _power_at_frame(y, data.par, work.gv, sd, sdd, th, vt, a1, c2, out)
+
+
+@njit(cache=True)
+def _power_at_frame(y, par, gv, sd, sdd, th, vt, a1, c2, out) -> None:
+    """:func:`power_parts` once :func:`frame` has run (its scalars and gains ``gv``)."""
+    n = (y.size - 4) // 2
+    m = par[P_M]
     pd = y[n + 2]
     qd = y[n + 3]
     dtm_ds = m * ((sd + pd) * (a1 * th + vt * c2) + a1 * qd + vt * a1)
@@ -445,12 +454,13 @@ def _diagnostics(ts, ys, data, work):
     tmp = np.empty(4)
     for a in range(ts.size):
         y = ys[a]
-        energy_parts_into(ts[a], y, data, work, tmp)
+        sd, sdd, th, vt, a1, c2 = frame(ts[a], y, data, work)  # once for energy and power
+        _energy_at_frame(y, data.par, data.stiff, th, vt, tmp)
         out[a, D_EB] = tmp[0]
         out[a, D_EP] = tmp[1]
         out[a, D_EQ] = tmp[2]
         out[a, D_EC] = tmp[3]
-        power_parts(ts[a], y, data, work, tmp)
+        _power_at_frame(y, data.par, work.gv, sd, sdd, th, vt, a1, c2, tmp)
         out[a, D_PD] = tmp[0]
         out[a, D_PC] = tmp[1]
         out[a, D_S] = work.ev[0, 0]
