@@ -41,7 +41,8 @@ from beamcart.reproduce import Settings, chapter3, run_cases, suppression_summar
 from beamcart.tuning import tune
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import detuned_alternatives  # the script next to this one
+import detuned_alternatives  # the scripts next to this one
+import energy_drift
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "validation.md"
 
@@ -443,20 +444,9 @@ def adiabatic_text() -> str:
 
 
 def energy_drift_text() -> str:
-    drift = {"lagrangian": [], "thesis": []}
-    for form in drift:
-        for n, tip, s in ((4, 0.1, 0.8), (4, 0.25, 0.8), (8, 0.1, 0.5), (1, 0.1, 1.0)):
-            system = bc.System(m=1.0, omega_p=3.0, omega_q=1.7, n_modes=n, formulation=form)
-            r = bc.simulate(
-                system,
-                bc.Stationary(s),
-                bc.Initial(tip=tip, p=0.02, q=0.05),
-                t_end=100,
-                rtol=1e-12,
-                atol=1e-15,
-                sample_dt=0.05,
-            )
-            drift[form].append(float(np.max(np.abs(r.energy - r.energy[0])) / r.energy[0]))
+    drift: dict[str, list[float]] = {"lagrangian": [], "thesis": []}
+    for form, _n, _tip, _s, _steps, d in energy_drift.drift_runs():
+        drift[form].append(d)
     lo, hi = min(drift["thesis"]), max(drift["thesis"])
     worst = max(drift["lagrangian"])
     return (
