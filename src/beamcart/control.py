@@ -71,6 +71,17 @@ def config_dict(ctl: Any) -> dict[str, Any]:
     return out
 
 
+#: bound on every gain (a larger one is a unit error, not a design)
+GAIN_LIMIT = 1e8
+
+
+def _check_gains(obj: Any, prefix: str, names: tuple[str, ...]) -> None:
+    """Validate and store the gain fields ``names`` of a frozen dataclass (as plain floats)."""
+    for name in names:
+        value = check_real(f"{prefix}.{name}", getattr(obj, name), lo=-GAIN_LIMIT, hi=GAIN_LIMIT)
+        object.__setattr__(obj, name, value)
+
+
 @dataclass(frozen=True)
 class Gains:
     """Gains held by a sampled-data controller until its next sample.
@@ -89,10 +100,7 @@ class Gains:
     kdq: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kq", "kdp", "kdq"):
-            object.__setattr__(
-                self, name, check_real(f"gains.{name}", getattr(self, name), lo=-1e8, hi=1e8)
-            )
+        _check_gains(self, "gains", ("kp", "kq", "kdp", "kdq"))
 
     def as_array(self) -> np.ndarray:
         """``[kp, kq, kdp, kdq]`` (the kernel's gain channels).
@@ -259,10 +267,7 @@ class ConstantGains:
     kdq: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kq", "kdp", "kdq"):
-            object.__setattr__(
-                self, name, check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
-            )
+        _check_gains(self, "controller", ("kp", "kq", "kdp", "kdq"))
 
     def schedule(
         self, system: System, motion: Motion, t_end: float
@@ -341,10 +346,7 @@ class InternalResonanceController:
     model: System | None = None
 
     def __post_init__(self) -> None:
-        for name in ("kdp", "kdq"):
-            object.__setattr__(
-                self, name, check_real(f"controller.{name}", getattr(self, name), lo=-1e8, hi=1e8)
-            )
+        _check_gains(self, "controller", ("kdp", "kdq"))
         if self.tuning not in MODELS:
             raise ValueError(
                 f"controller.tuning = {self.tuning!r} is not one of {', '.join(MODELS)}"
