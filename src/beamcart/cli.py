@@ -130,11 +130,11 @@ def _add_validate(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    import tomllib
+    from .config import ConfigError, read_toml
 
     try:
-        head = tomllib.loads(Path(args.config).read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        head = read_toml(args.config)
+    except ConfigError:
         head = {}  # _load reports the problem with the right message
     if "grid" in head or "runs" in head:  # a sweep spec: validate every run's config
         from .config import ConfigError

@@ -402,17 +402,38 @@ def controller_from_dict(d: dict[str, Any]) -> Any:
     return CONTROLLERS[kind](**d)
 
 
-def load_config(path: str | Path) -> RunConfig:
-    """Read and validate a TOML run config; errors are :class:`ConfigError` naming the file."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file (a run config or a sweep spec) as written.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ConfigError
+        ``<path>: cannot read (...)`` or ``<path>: malformed TOML (...)``.
+    """
     path = Path(path)
     try:
         raw = path.read_bytes()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: malformed TOML ({exc})") from None
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read and validate a TOML run config; errors are :class:`ConfigError` naming the file."""
+    path = Path(path)
+    data = read_toml(path)
     try:
         return parse_config(data)
     except ConfigError as exc:

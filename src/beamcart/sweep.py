@@ -46,7 +46,6 @@ import os
 import signal
 import threading
 import time
-import tomllib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -55,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, RunConfig, parse_config
+from .config import ConfigError, RunConfig, parse_config, read_toml
 from .fileio import atomic_write, digest, write_text
 from .version import __version__
 
@@ -190,12 +189,9 @@ def _read_base(spec: Path, name: str) -> dict[str, Any]:
     """Read the run config a spec's ``base = "..."`` names, as written (no conversion)."""
     file = Path(name) if Path(name).is_absolute() else spec.parent / name
     try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{spec}: base {file}: cannot read ({exc.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{spec}: base {file}: malformed TOML ({exc})") from None
-    return data
+        return read_toml(file)
+    except ConfigError as exc:
+        raise ConfigError(f"{spec}: base {exc}") from None
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -217,12 +213,7 @@ def load_sweep(path: str | Path) -> Sweep:
         One line naming the spec, and the run and field at fault.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: malformed TOML ({exc})") from None
+    data = read_toml(path)
     unknown = sorted(set(data) - {"base", "grid", "runs", "sweep"})
     if unknown:
         raise ConfigError(
