@@ -49,7 +49,7 @@ from .integrate import (
 )
 from .model import GAIN_CHANNELS, Kernel, frame, make_kernel
 from .motion import Motion
-from .params import Initial, System
+from .params import Initial, System, check_real
 from .result import Result, SolverStats, run_digest
 
 __all__ = ["simulate", "validate_inputs"]
@@ -165,8 +165,6 @@ def validate_inputs(
         if not isinstance(d, dict):
             raise ValueError(f"controller.to_dict() must return a dict, got {d!r}")
     if controller is not None and is_sampled(controller):
-        from .params import check_real
-
         dt_c = check_real("controller.dt_c", controller.dt_c, lo=0.0, lo_open=True)
         if t_end / dt_c > MAX_CONTROL_SAMPLES:
             raise ValueError(
@@ -771,6 +769,7 @@ def simulate(
         gb, gc = _gain_history(run, t_end_)
         kernel = Kernel(data=kernel.data._replace(gb=gb, gc=gc), work=kernel.work)
     diag = kernel.diagnostics(t, y)
+    ctl_dict = ctl.to_dict()
     stats = SolverStats(
         method=opts.method,
         backend=opts.backend,
@@ -795,11 +794,11 @@ def simulate(
         system=system,
         motion=motion,
         initial=initial,
-        controller=ctl.to_dict(),
+        controller=ctl_dict,
         stats=stats,
         diag=diag,
         options=opts,
         config_sha256=run_digest(
-            system, motion, initial, ctl.to_dict(), opts, basis=_basis_record(kernel, basis)
+            system, motion, initial, ctl_dict, opts, basis=_basis_record(kernel, basis)
         ),
     )

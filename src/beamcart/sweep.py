@@ -170,21 +170,6 @@ def _apply(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
-def config_hash(cfg: dict[str, Any]) -> str:
-    """Return the canonical hash of one run's config (``RunConfig.digest``, as ``beamcart run``).
-
-    Parameters
-    ----------
-    cfg : dict
-        A run config mapping as written (already validated by :func:`load_sweep`).
-
-    Returns
-    -------
-    str
-    """
-    return parse_config(cfg).digest()
-
-
 def _read_base(spec: Path, name: str) -> dict[str, Any]:
     """Read the run config a spec's ``base = "..."`` names, as written (no conversion)."""
     file = Path(name) if Path(name).is_absolute() else spec.parent / name
