@@ -193,13 +193,8 @@ class Tableau:
         return _loop_arrays(self)
 
 
-_STABILITY_CACHE: dict[int, tuple[float, float]] = {}
-
-
+@cache  # a Tableau hashes by identity (eq=False)
 def _stability_limits(tab: Tableau) -> tuple[float, float]:
-    hit = _STABILITY_CACHE.get(id(tab))
-    if hit is not None:
-        return hit
     s = tab.stages
     eye, one = np.eye(s), np.ones(s)
     ys = np.arange(1, 20001) * 1e-3  # up to 20
@@ -210,9 +205,7 @@ def _stability_limits(tab: Tableau) -> tuple[float, float]:
                 return float(abs(z))
         return float(abs(zs[-1]))
 
-    out = (first(1j * ys), first(-ys))
-    _STABILITY_CACHE[id(tab)] = out
-    return out
+    return first(1j * ys), first(-ys)
 
 
 class LoopTableau(NamedTuple):
@@ -249,13 +242,8 @@ class LoopTableau(NamedTuple):
     error_exponent: float
 
 
-_LOOP_CACHE: dict[int, LoopTableau] = {}
-
-
+@cache  # a Tableau hashes by identity (eq=False)
 def _loop_arrays(tab: Tableau) -> LoopTableau:
-    hit = _LOOP_CACHE.get(id(tab))
-    if hit is not None:
-        return hit
     s = tab.stages
     total = s + 1 + tab.extra_c.size
     A = np.zeros((total, total))
@@ -268,7 +256,7 @@ def _loop_arrays(tab: Tableau) -> LoopTableau:
     else:
         e1 = np.append(tab.b, 0.0) - np.pad(tab.b_err, (0, s + 1 - tab.b_err.size))
     e2 = np.zeros(s + 1) if tab.error_weights2 is None else np.asarray(tab.error_weights2, float)
-    out = LoopTableau(
+    return LoopTableau(
         A=np.ascontiguousarray(A),
         b=np.ascontiguousarray(tab.b),
         c=np.ascontiguousarray(c),
@@ -279,8 +267,6 @@ def _loop_arrays(tab: Tableau) -> LoopTableau:
         error_kind=_ERROR_KINDS[tab.error_kind],
         error_exponent=-1.0 / (tab.error_order + 1),
     )
-    _LOOP_CACHE[id(tab)] = out
-    return out
 
 
 @cache
