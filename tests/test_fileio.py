@@ -252,3 +252,47 @@ def test_symlink_and_live_temp_folders_are_left_alone(tmp_path):
     d.tmp = fake
     assert clean_stale(tmp_path) == [] and fake.exists()
     d.discard()
+
+
+def test_files_named_like_beamcart_outputs_are_still_the_users(tmp_path, capsys):
+    """Ownership is by exact name per command, not by pattern (a re-test found fig_mine.png)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CFG)
+    out = tmp_path / "res"
+    assert main(["run", str(cfg), "--out", str(out), "--no-plot", "-q"]) == 0
+    (out / "fig_mine.png").write_text("mine")
+    (out / "extra_notes.png").write_text("mine")
+    (out / ".mydata.20240101.tmp").write_text("mine")
+    (out / "table.csv").write_text("mine")  # a sweep's name, but this is a run folder
+    (out / "runs").mkdir()
+    (out / "runs" / "run_my_notes.json").write_text("{}")
+    before = _tree(out)
+    assert main(["run", str(cfg), "--out", str(out), "--force", "--no-plot"]) == 2
+    err = capsys.readouterr().err
+    for name in ("fig_mine.png", "extra_notes.png", ".mydata.20240101.tmp", "table.csv", "runs"):
+        assert name in err
+    assert _tree(out) == before
+
+
+def test_a_sweep_resumes_beside_the_users_notes(tmp_path, capsys):
+    (tmp_path / "c.toml").write_text(CFG)
+    spec = tmp_path / "s.toml"
+    spec.write_text('base = "c.toml"\n[grid]\n"controller.kdq" = [0.0, 0.2]\n')
+    out = tmp_path / "sw"
+    args = ["sweep", str(spec), "--out", str(out), "--executor", "serial"]
+    assert main(args) == 0
+    (out / "notes.md").write_text("my notes")
+    assert main(args) == 0  # resumed in place: nothing deleted
+    assert (out / "notes.md").read_text() == "my notes"
+    assert main([*args, "--force"]) == 2  # --force would delete the notes: refused
+    assert "notes.md" in capsys.readouterr().err and (out / "notes.md").exists()
+
+
+def test_stale_cleanup_keeps_a_users_old_named_folder(tmp_path):
+    from beamcart.fileio import clean_stale
+
+    (tmp_path / "thesis").mkdir()
+    old = tmp_path / f".thesis.tmp-{2**22 + 9}-old"  # named like a moved-aside result
+    old.mkdir()
+    (old / "thesis.tex").write_text("years of work")
+    assert clean_stale(tmp_path) == [] and (old / "thesis.tex").exists()

@@ -431,15 +431,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                 "'beamcart[sweep]'); or use --executor process"
             ) from None
     # every argument is valid: only now touch the filesystem
-    out = check_output_path(args.out, force=True)
+    # resuming in place adds run records and rewrites the table; it deletes nothing
+    out = check_output_path(args.out, force=args.force, resume="sweep.json")
     fresh = None
     if args.force and out.is_dir() and any(out.iterdir()):
         fresh = OutputDir(out, force=True)  # built beside, swapped in at the end
-    elif out.is_dir() and any(out.iterdir()) and not (out / "sweep.json").is_file():
-        raise UsageError(
-            f"--out {out} exists and is not a beamcart sweep folder (no sweep.json); choose "
-            "another folder"
-        )
     target = fresh.tmp if fresh is not None else out
     try:
         info = run_sweep(

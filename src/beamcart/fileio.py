@@ -54,7 +54,7 @@ MARKERS = ("summary.json", "sweep.json", "tuning.nc")
 #: file inside a folder :class:`OutputDir` is building (removed when it is committed)
 BUILDING_MARKER = ".beamcart-building"
 #: the names of atomic_write's temporary files
-_TMP_FILE = re.compile(r"\..+\.[a-z0-9_]{8}\.tmp")
+_TMP_FILE = re.compile(r"\.(.+)\.[a-z0-9_]{8}\.tmp")
 #: the names of beamcart's temporary folders (``tempfile.mkdtemp`` adds 8 characters)
 _TMP_NAME = re.compile(r"\..+\.tmp-(\d+)-(?:[a-z0-9_]{8}|old)")
 #: top-level folders that hold kernel pseudo-filesystems, never output
@@ -276,7 +276,9 @@ def _protected(path: Path) -> str | None:
     return None
 
 
-def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Path:
+def check_output_path(
+    dest: str | Path, force: bool, flag: str = "--out", resume: str | None = None
+) -> Path:
     """Validate an output folder before anything is written; returns it as a :class:`Path`.
 
     Parameters
@@ -287,6 +289,9 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
         Whether an existing non-empty folder may be replaced.
     flag : str
         Name of the option in messages.
+    resume : str, optional
+        A marker file (e.g. ``"sweep.json"``): without ``force``, a non-empty folder holding it
+        is accepted as one to resume in place (nothing in it is deleted or replaced).
 
     Returns
     -------
@@ -315,7 +320,8 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
         raise OutputError(
             f"{flag} {d} is a mount point, which cannot be replaced; write into a folder inside it"
         )
-    if d.is_dir() and any(d.iterdir()):
+    resuming = not force and resume is not None and (d / resume).is_file()
+    if d.is_dir() and any(d.iterdir()) and not resuming:
         if not force:
             raise OutputError(
                 f"{flag} {d} already exists and is not empty (use --force to replace it)"
@@ -343,27 +349,65 @@ def check_output_path(dest: str | Path, force: bool, flag: str = "--out") -> Pat
     return d
 
 
-#: Names of the files and folders beamcart's commands write into an output folder; anything
-#: else found there is the user's, and ``--force`` refuses to delete it.
-OUTPUT_NAMES = (
-    "summary.json",
-    "response.nc",
-    "response.png",
-    "tuning.csv",
-    "tuning.nc",
-    "tuning.png",
-    "report.html",
-    "sweep.json",
-    "table.nc",
-    "table.csv",
-    "runs",
-    "fig*.png",
-    "extra_*.png",
-)
+#: What each command writes into its output folder, told apart by its marker file
+_RUN_FILES = ("summary.json", "response.nc", "response.png")  # beamcart run
+_TUNE_FILES = ("tuning.csv", "tuning.nc", "tuning.png")  # beamcart tune --profile
+_SWEEP_FILES = ("sweep.json", "table.nc", "table.csv", "runs")  # beamcart sweep
+_RUN_RECORD = re.compile(r"run_\d{5}_[0-9a-f]{12}\.json")  # runs/ of a sweep
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+    except (OSError, ValueError):
+        return None
+
+
+def owned_names(folder: Path) -> set[str]:
+    """Name the entries of ``folder`` that the beamcart command which wrote it writes.
+
+    Told from the marker files (:data:`MARKERS`): a ``summary.json`` listing ``figures`` is
+    ``beamcart reproduce``'s (those figures, ``summary.json``, ``report.html``), another one
+    ``beamcart run``'s; a ``sweep.json`` a sweep's; a beamcart ``tuning.nc`` ``tune``'s.
+
+    Parameters
+    ----------
+    folder : Path
+        An output folder.
+
+    Returns
+    -------
+    set of str
+        Exact names (no patterns): nothing a user could name alike is taken for beamcart's.
+    """
+    names: set[str] = set()
+    summary = _read_json(folder / "summary.json")
+    if isinstance(summary, dict) and "beamcart_version" in summary:
+        figures = summary.get("figures")
+        if isinstance(figures, list):
+            names |= {f"{f}.png" for f in figures if isinstance(f, str)}
+            names |= {"summary.json", "report.html"}
+        else:
+            names |= set(_RUN_FILES)
+    sweep = _read_json(folder / "sweep.json")
+    if isinstance(sweep, dict) and ("beamcart_version" in sweep or "sha256" in sweep):
+        names |= set(_SWEEP_FILES)
+    if (folder / "tuning.nc").is_file() and is_beamcart_folder(folder):
+        names |= set(_TUNE_FILES)
+    return names
+
+
+def _is_temp_of(name: str, owned: set[str] | None) -> bool:
+    """Tell whether ``name`` is an atomic_write temporary (``.<name>.<8 chars>.tmp``) we own."""
+    m = _TMP_FILE.fullmatch(name)
+    if m is None:
+        return False
+    target = m.group(1)
+    return _RUN_RECORD.fullmatch(target) is not None if owned is None else target in owned
 
 
 def foreign_entries(folder: Path) -> list[str]:
-    """List the entries of ``folder`` that no beamcart command writes (:data:`OUTPUT_NAMES`).
+    """List the entries of ``folder`` that the command which wrote it did not write.
 
     Parameters
     ----------
@@ -373,22 +417,23 @@ def foreign_entries(folder: Path) -> list[str]:
     Returns
     -------
     list of str
-        Sorted names; inside ``runs/`` only beamcart's run records are expected.
+        Sorted names (:func:`owned_names`; inside ``runs/`` only run records
+        ``run_<5 digits>_<12 hex>.json`` and their temporaries are beamcart's). Symbolic links
+        are never beamcart's.
     """
-    import fnmatch
-
+    owned = owned_names(folder)
     out = []
     for p in sorted(folder.iterdir()):
-        if p.name.startswith(".") and _TMP_FILE.fullmatch(p.name):
-            continue  # an atomic_write temporary of a killed run
-        if not any(fnmatch.fnmatch(p.name, pat) for pat in OUTPUT_NAMES) or p.is_symlink():
+        if p.is_symlink() or not (p.name in owned or _is_temp_of(p.name, owned)):
             out.append(p.name)
         elif p.name == "runs" and p.is_dir():
             out += [
                 f"runs/{q.name}"
                 for q in sorted(p.iterdir())
-                if not (q.is_file() and fnmatch.fnmatch(q.name, "run_*_*.json"))
-                and not _TMP_FILE.fullmatch(q.name)
+                if q.is_symlink()
+                or not (
+                    (q.is_file() and _RUN_RECORD.fullmatch(q.name)) or _is_temp_of(q.name, None)
+                )
             ]
     return out
 
