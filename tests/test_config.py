@@ -189,3 +189,9 @@ def test_equal_values_give_equal_hashes():
     a = bc.ConstantDeceleration(T=400.0).to_dict()
     assert a == bc.ConstantDeceleration(T=np.int64(400)).to_dict()
     assert type(bc.Stationary(s=np.array(0.5)).s) is float
+
+
+def test_si_checks_across_sections_say_which_units_they_print():
+    data = {"physical": dict(STEEL), "solver": {"t_end": 40.0, "sample_dt": 100.0}}
+    with pytest.raises(ConfigError, match=r"\[run\] sample_dt .* times in tau = .* s, lengths"):
+        parse_config(data)

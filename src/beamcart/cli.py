@@ -150,7 +150,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         )
         return EXIT_OK
     cfg = _load(args.config)
-    _log(args, f"{args.config}: ok (t_end = {cfg.t_end:g}, sha256 {cfg.digest()[:12]})")
+    sc = cfg.scales
+    t_end = f"{cfg.t_end:g}" if sc is None else f"{cfg.t_end * sc.time:g} s"
+    _log(args, f"{args.config}: ok (t_end = {t_end}, sha256 {cfg.digest()[:12]})")
     from .config import si_unit
 
     si = "physical" in head

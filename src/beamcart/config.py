@@ -308,7 +308,11 @@ def _in_si_units(msg: str, written: dict[str, Any], converted: dict[str, Any]) -
                     f"{msg} (you wrote {key} = {written[section][key]!r} {unit}; that is "
                     f"{value!r} in the nondimensional units of eq. 2.1)"
                 )
-    return msg
+    sc = physical_to_nondimensional(written)[1]["scales"]
+    return (
+        f"{msg} (values in the nondimensional units of eq. 2.1: times in tau = "
+        f"{sc['time_s']:.4g} s, lengths in l = {sc['length_m']:.4g} m)"
+    )
 
 
 def parse_config(data: dict[str, Any]) -> RunConfig:

@@ -65,9 +65,10 @@ MAX_CONTROL_SAMPLES = 10_000_000
 CHUNK_SECONDS = 0.1
 #: accuracy, not stability, limits the step on a resolved oscillation: measured h * omega =
 #: ACCURACY_STEP * rtol^(1/(q+1)) (DOP853 at rtol 1e-8 on an excited q spring: 0.25); runs
-#: whose estimate exceeds the budget by REFUSE_FACTOR are refused (they cannot finish)
+#: whose estimate exceeds the budget by REFUSE_FACTOR are refused (they cannot finish; a re-test
+#: found an RK45 run estimated at 6.3x its budget that ran 55 s and stopped at a quarter of t_end)
 ACCURACY_STEP = 2.5
-REFUSE_FACTOR = 10.0
+REFUSE_FACTOR = 2.0
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
