@@ -65,10 +65,12 @@ MAX_CONTROL_SAMPLES = 10_000_000
 CHUNK_SECONDS = 0.1
 #: accuracy, not stability, limits the step on a resolved oscillation: measured h * omega =
 #: ACCURACY_STEP * rtol^(1/(q+1)) (DOP853 at rtol 1e-8 on an excited q spring: 0.25); runs
-#: whose estimate exceeds the budget by REFUSE_FACTOR are refused (they cannot finish; a re-test
-#: found an RK45 run estimated at 6.3x its budget that ran 55 s and stopped at a quarter of t_end)
+#: whose estimate exceeds the budget by REFUSE_FACTOR are refused (they cannot finish). The
+#: estimate treats the stiffest mode as excited: it is 3.5x too high for the 20000-unit run of
+#: tests/test_robustness.py (8.8e6 steps, estimated 3.1e7) and 1.5x for an excited RK45 case, so
+#: a smaller factor would refuse runs that finish (docs/robustness.md)
 ACCURACY_STEP = 2.5
-REFUSE_FACTOR = 2.0
+REFUSE_FACTOR = 10.0
 
 
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
