@@ -205,13 +205,16 @@ def test_plot_redraws_a_saved_run(tmp_path, capsys):
     assert len(err) == 2 and all(e.startswith("beamcart: error:") for e in err)
 
 
-def test_si_config_reports_in_si(tmp_path):
+def test_si_config_reports_in_si(tmp_path, capsys):
     import json
 
     out = tmp_path / "si"
-    assert main(["run", "examples/physical_steel_strip.toml", "--out", str(out), "-q"]) == 0
+    assert main(["run", "examples/physical_steel_strip.toml", "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     sc = s["si"]["scales"]
+    t_end = s["t_final"]  # the run is complete
+    assert s["complete"]
+    assert f"(t_end = {t_end:g} = {t_end * sc['time_s']:.4g} s," in capsys.readouterr().err
     assert abs(s["si"]["t_final_s"] - s["t_final"] * sc["time_s"]) < 1e-12 * s["si"]["t_final_s"]
     assert abs(s["si"]["tip_m"]["max_abs"] - s["tip"]["max_abs"] * sc["length_m"]) < 1e-15
     import beamcart as bc

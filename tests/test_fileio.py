@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import stat
 import subprocess
 import sys
@@ -363,8 +364,9 @@ def test_force_replaces_only_the_folder_it_saw(tmp_path):
 
 @pytest.mark.system
 def test_two_forced_runs_racing_for_one_folder_keep_both_results(tmp_path):
-    """Real processes: a long --force run, and a short one that commits while it computes."""
-    (tmp_path / "long.toml").write_text(CFG + "t_end = 20000.0\n")
+    """Real processes: a --force run is frozen (SIGSTOP) while it computes, a short --force run
+    commits meanwhile, then the first one goes on (SIGCONT) and must not replace it."""
+    (tmp_path / "long.toml").write_text(CFG + "t_end = 400.0\n")
     (tmp_path / "short.toml").write_text(CFG)
     env = {**os.environ, "MPLBACKEND": "Agg"}
     base = [sys.executable, "-m", "beamcart.cli", "run"]
@@ -372,12 +374,16 @@ def test_two_forced_runs_racing_for_one_folder_keep_both_results(tmp_path):
     cmd = [*base, "long.toml", "--out", "out", "--no-plot", "--force"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not list(tmp_path.glob(".out.tmp-*")):
+    while not list(tmp_path.glob(".out.tmp-*")):  # it has seen "out" and started computing
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
-        time.sleep(0.005)
-    short = _cli(["run", "short.toml", "--out", "out", "--no-plot", "--force"], cwd=tmp_path)
-    assert short.returncode == 0, short.stderr
-    assert proc.poll() is None, "the long run ended before the short one: lengthen it"
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGSTOP)
+    try:
+        assert proc.poll() is None, "the long run ended before it could be frozen"
+        short = _cli(["run", "short.toml", "--out", "out", "--no-plot", "--force"], cwd=tmp_path)
+        assert short.returncode == 0, short.stderr
+    finally:
+        proc.send_signal(signal.SIGCONT)
     rc, err = proc.wait(timeout=300), proc.stderr.read()
     assert rc == 2 and "written by another process meanwhile" in err, err
     assert err.rstrip().endswith("this result is in out.1"), err
@@ -385,5 +391,5 @@ def test_two_forced_runs_racing_for_one_folder_keep_both_results(tmp_path):
         k: json.loads((tmp_path / k / "summary.json").read_text())["t_final"]
         for k in ("out", "out.1")
     }
-    assert t_final == {"out": pytest.approx(6.0), "out.1": pytest.approx(20000.0)}
+    assert t_final == {"out": pytest.approx(6.0), "out.1": pytest.approx(400.0)}
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

@@ -123,8 +123,9 @@ def _fe_model(ne: int, support: str = "clamped-free"):
     return K[np.ix_(k, k)], M[np.ix_(k, k)], h
 
 
-def _fe_shape(s: float, ne: int, h: float, support: str = "clamped-free") -> np.ndarray:
-    """Hermite shape functions and their first two x-derivatives at ``x = s``, (3, dofs)."""
+def _fe_shape(s: float, ne: int, h: float) -> tuple[int, np.ndarray]:
+    """Element of ``x = s`` and its four Hermite shape functions with their first two
+    x-derivatives there, (3, 4): they act on the element's dofs ``2 e .. 2 e + 3``."""
     e = min(int(s / h), ne - 1)
     xi = (s - e * h) / h
     n = [1 - 3 * xi**2 + 2 * xi**3, h * (xi - 2 * xi**2 + xi**3), 3 * xi**2 - 2 * xi**3,
@@ -132,9 +133,7 @@ def _fe_shape(s: float, ne: int, h: float, support: str = "clamped-free") -> np.
     dn = np.array([-6 * xi + 6 * xi**2, h * (1 - 4 * xi + 3 * xi**2), 6 * xi - 6 * xi**2,
                    h * (-2 * xi + 3 * xi**2)]) / h  # fmt: skip
     ddn = np.array([-6 + 12 * xi, h * (-4 + 6 * xi), 6 - 12 * xi, h * (-2 + 6 * xi)]) / h**2
-    out = np.zeros((3, 2 * (ne + 1)))
-    out[:, 2 * e : 2 * e + 4] = [n, dn, ddn]
-    return out[:, _keep(ne, support)]
+    return e, np.array([n, dn, ddn])
 
 
 def _fe_response(
@@ -150,12 +149,16 @@ def _fe_response(
     K, M, h = _fe_model(ne, support)
     lam, phi = eigh(K, M)
     lam, phi = lam[:keep], phi[:, :keep]
+    # the modes on every dof, zero on the supported ones: an element's rows are then a slice
+    full = np.zeros((2 * (ne + 1), keep))
+    full[_keep(ne, support)] = phi
     g = 1.0 / m  # P = m g = 1
     c = 1.0 / T
 
     def rhs(t, z):
         q, qd = z[:keep], z[keep:]
-        n0, n1, n2 = _fe_shape(min(c * t, 1.0), ne, h, support) @ phi
+        e, shape = _fe_shape(min(c * t, 1.0), ne, h)
+        n0, n1, n2 = shape @ full[2 * e : 2 * e + 4]
         if load == "force":
             acc = -lam * q - m * g * n0
         else:

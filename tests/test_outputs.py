@@ -177,6 +177,9 @@ def test_si_config_gives_points_in_metres_and_writes_si_signals(tmp_path):
     assert ds["x"].attrs["units"] == "m"
     units = {q: ds[q].attrs["units"] for q in ("deflection", "slope", "moment", "shear")}
     assert units == {"deflection": "m", "slope": "rad", "moment": "N m", "shear": "N"}
+    # the signals are on nondimensional t; the auxiliary coordinate `time` gives seconds
+    assert ds["time"].dims == ("t",) and ds["time"].attrs["units"] == "s"
+    assert_allclose(ds["time"].values, ds["t"].values * ds.attrs["scale_time_s"], rtol=1e-15)
     ei = 2.87e9 * 2.9
     assert_allclose(ds["deflection"].values[:, 0], r.deflection(0.5) * 25.0, rtol=1e-12)
     assert_allclose(ds["moment"].values[:, 1], r.moment(0.25) * ei / 25.0, rtol=1e-9)
@@ -244,3 +247,14 @@ def test_run_stops_at_lift_off_from_the_config(tmp_path, capsys):
     ds.close()
     with pytest.raises(ConfigError, match=r"\[solver\] on_separation = 'raise' is not one of"):
         _parse(LIFT_OFF.replace('"stop"', '"raise"'))
+
+
+def test_run_prints_a_lift_off_warning_as_a_cli_message(tmp_path, capsys):
+    """[solver] on_separation = "warn": the CLI prints ``beamcart: warning: ...``, not Python's
+    ``file:line: RuntimeWarning`` with the source line, and the run completes (status 0)."""
+    path = tmp_path / "lift.toml"
+    path.write_text(LIFT_OFF.replace('"stop"', '"warn"'))
+    assert main(["run", str(path), "--out", str(tmp_path / "run"), "--no-plot", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "beamcart: warning: the contact force is negative" in err
+    assert "RuntimeWarning" not in err and ".py:" not in err

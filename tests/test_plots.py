@@ -38,6 +38,17 @@ def test_response_plot_draws_p_q_and_tip(result):
     plt.close(fig)
 
 
+def test_response_plot_shows_the_midspan_where_the_tip_is_pinned():
+    system = bc.System(boundary="pinned-pinned", n_modes=2)
+    r = bc.simulate(system, bc.Stationary(0.3), bc.Initial(tip=0.01, at=0.5), t_end=2.0)
+    fig = r.plot()
+    ax = fig.axes[2]
+    assert "midspan" in ax.get_ylabel()
+    assert_array_equal(_line(ax)[1], r.deflection(0.5))
+    assert np.abs(r.deflection(0.5)).max() > 1e-3  # the panel shows motion, not the still tip
+    plt.close(fig)
+
+
 def test_plots_draw_into_given_axes(result):
     fig, ax = plt.subplots(3, 1)
     out = plots.response_plot(result, ax=ax)

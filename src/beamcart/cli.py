@@ -14,6 +14,7 @@ import math
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -92,9 +93,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     out = OutputDir(args.out, args.force)
     try:
+        sc = cfg.scales
+        t_si = "" if sc is None else f" = {sc.time_to_si(cfg.t_end):.4g} s"
         _log(
             args,
-            f"running {args.config} (t_end = {cfg.t_end:g}, {cfg.solver.method}, "
+            f"running {args.config} (t_end = {cfg.t_end:g}{t_si}, {cfg.solver.method}, "
             f"{cfg.solver.backend} backend)",
         )
         t0 = time.perf_counter()
@@ -1191,6 +1194,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """Print a library warning as the CLI prints its errors (no source line, no file name)."""
+    print(f"beamcart: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (0 ok, 1 run stopped early, 2 bad input)."""
     parser = build_parser()
@@ -1205,7 +1220,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("beamcart: error: --quiet and --verbose exclude each other", file=sys.stderr)
         return EXIT_USAGE
     try:
-        return int(args.handler(args))
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return int(args.handler(args))
     except UsageError as exc:
         print(f"beamcart: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

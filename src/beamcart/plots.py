@@ -37,15 +37,21 @@ def _figure(ax_in: Any, nrows: int, figsize: tuple[float, float]) -> tuple[Figur
 
 
 def response_plot(result: Result, ax: Any = None, title: str | None = None) -> Figure:
-    """Time response, thesis Fig. 4.2 layout: (a) p, (b) q, (c) beam tip deflection."""
+    """Time response, thesis Fig. 4.2 layout: (a) p, (b) q, (c) beam tip deflection.
+
+    Where the right end is supported (``boundary`` not ending in ``free``), the tip does not move
+    and panel (c) shows the midspan deflection v(1/2, t) instead.
+    """
     fig, ax = _figure(ax, 3, (7.0, 6.5))
     sc = getattr(result, "scales", None)  # an SI run: seconds and metres
     ft, fl = (1.0, 1.0) if sc is None else (sc.time, sc.length)
     unit = "" if sc is None else " [m]"
+    if str(getattr(result.system, "boundary", "clamped-free")).endswith("-free"):
+        beam = (result.tip, "(c) tip deflection v(1,t)")
+    else:
+        beam = (result.deflection(0.5), "(c) midspan deflection v(1/2,t)")
     for a, (sig, label) in zip(
-        ax,
-        ((result.p, "(a) p(t)"), (result.q, "(b) q(t)"), (result.tip, "(c) tip deflection v(1,t)")),
-        strict=True,
+        ax, ((result.p, "(a) p(t)"), (result.q, "(b) q(t)"), beam), strict=True
     ):
         a.plot(result.t * ft, sig * fl, lw=0.6, color="k")
         a.set_ylabel(label + unit)

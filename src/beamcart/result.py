@@ -816,7 +816,8 @@ class Result:
 
         Every variable has ``long_name`` and ``units`` (``"1"``: nondimensional, eq. 2.1; the
         global attributes carry the scales of an SI config, ``scale_time_s`` and
-        ``scale_length_m``, to convert back) and the file follows the CF conventions.
+        ``scale_length_m``, to convert back) and the file follows the CF conventions. A run with
+        scales (an SI config) also has the auxiliary coordinate ``time`` (s) along ``t``.
 
         Parameters
         ----------
@@ -842,6 +843,12 @@ class Result:
             "t": ("t", self.t, {"long_name": "nondimensional time t / tau", "units": "1"}),
             "mode": ("mode", np.arange(1, self.n_modes + 1), {"long_name": "Galerkin mode"}),
         }
+        if self.scales is not None:  # an SI run: the time in seconds alongside, on the same axis
+            coords["time"] = (
+                "t",
+                self.scales.time_to_si(self.t),
+                {"long_name": "time", "units": "s", "standard_name": "time"},
+            )
         if outputs is not None and outputs.x:
             sc = self.scales
             xs = np.asarray(outputs.x, dtype=float)

@@ -182,8 +182,9 @@ def validate_inputs(
         )
     if options.on_separation != "ignore" and system.gravity == 0.0:
         raise ValueError(
-            f"on_separation = {options.on_separation!r} needs gravity > 0: without weight the "
-            "contact force has no sign to keep (it only follows the vibration)"
+            f"solver.on_separation = {options.on_separation!r} needs gravity > 0: without weight "
+            "the contact force has no sign to keep (it only follows the vibration); set gravity "
+            "or leave on_separation = 'ignore'"
         )
     if getattr(controller, "reads_sensors", False) and system.boundary != "clamped-free":
         raise ValueError(
