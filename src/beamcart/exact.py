@@ -49,7 +49,7 @@ __all__ = ["EXACT_HEADER", "check_supported", "quadrature_nodes", "tables"]
 #: ``stiffness_scale``, the number of quadrature nodes ``Ng`` for the curvature term and the
 #: number ``R`` of factors of ``T`` (:func:`gram_factors`); then ``phi''(0)``, ``phi'''(0)``
 #: (n each), the factors ``B_r`` (R x n x n), the Gauss-Legendre weights (Ng) and the tables
-#: ``phi'``, ``phi''`` at the nodes (Ng x n each).
+#: ``phi'``, ``phi''`` at the nodes (Ng x n each), and the same two transposed (n x Ng each).
 EXACT_HEADER = ("stiffness_scale", "nodes", "factors")
 
 
@@ -88,6 +88,17 @@ def quadrature_nodes(k_max: float) -> int:
     ``Ng >= 2 k_max + 16`` makes the rule exact to rounding (``tests/test_large_amplitude.py``).
     """
     return 16 + 2 * math.ceil(k_max)
+
+
+@njit(cache=True, inline="always")
+def scratch_size(par, o, n):
+    """Floats of scratch one large-amplitude call needs (:func:`beam_terms`, :func:`kinematics`).
+
+    ``M_u`` (n^2), ``h``, ``grad V_4`` (n each), ``J`` (2 (n + 2)), ``A(s)`` (n^2), the third
+    derivatives at ``s`` (n) and the beam terms' ``2 n + 2 Ng``; ``Ng`` is read from
+    ``par[o + 1]``.
+    """
+    return 2 * n * n + 7 * n + 4 + 2 * int(par[o + 1])
 
 
 def _cumulative_slopes(basis: Basis, panels: int = 64, order: int = 16) -> tuple[np.ndarray, ...]:
@@ -161,7 +172,7 @@ def tables(basis: Basis, stiffness_scale: float) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        ``3 + 2 n + R n^2 + Ng (1 + 2 n)`` floats.
+        ``3 + 2 n + R n^2 + Ng (1 + 4 n)`` floats.
     """
     _, wA, A = _cumulative_slopes(basis)
     B = gram_factors(wA, A)
@@ -179,6 +190,8 @@ def tables(basis: Basis, stiffness_scale: float) -> np.ndarray:
         wg,
         d1.ravel(),
         d2.ravel(),
+        d1.T.ravel(),
+        d2.T.ravel(),
     ]
     return np.ascontiguousarray(np.concatenate(out))
 
@@ -193,7 +206,7 @@ def _third(k, ek, sigma, a, den, x):
 
 
 @njit(cache=True)
-def slope_gram(s, k, par, mc0, o, ph, A):
+def slope_gram(s, k, par, mc0, o, ph, A, f3):
     """``A_ij(s) = int_0^s phi_i' phi_j' dx`` in closed form, into ``A`` (n x n).
 
     From ``phi'''' = lam phi`` (``lam = k^4``) and integration by parts, for ``i != j``
@@ -207,11 +220,10 @@ def slope_gram(s, k, par, mc0, o, ph, A):
                       + 3 k^3 phi phi']_0^s.
 
     Numba-compiled. ``ph`` holds phi, phi', phi'' at ``s``; ``par[mc0 + 4 i ...]`` the mode
-    constants, ``par[o + 3 ...]`` phi''(0) and phi'''(0). Returns the phi''' at ``s`` (as a new
-    array).
+    constants, ``par[o + 3 ...]`` phi''(0) and phi'''(0). Writes phi''' at ``s`` into ``f3``
+    (n) and returns it.
     """
     n = k.size
-    f3 = np.empty(n)
     for i in range(n):
         c = mc0 + 4 * i
         f3[i] = _third(k[i], par[c], par[c + 1], par[c + 2], par[c + 3], s)
@@ -242,10 +254,17 @@ def slope_gram(s, k, par, mc0, o, ph, A):
 
 
 @njit(cache=True)
-def beam_terms(y, par, o, n, Mb, hb, gb):
+def beam_terms(y, par, o, n, Mb, hb, gb, buf):
     """Beam parts: ``Mb = M_u`` (n x n), ``hb = h`` and ``gb = c grad V_4`` (n each).
 
-    Also returns ``(1/2 alpha'^T M_u alpha', V_4)`` for the energy. Numba-compiled.
+    Also returns ``(1/2 alpha'^T M_u alpha', V_4)`` for the energy. ``buf`` is scratch of at
+    least ``2 n + 2 Ng`` floats (:func:`scratch_size`). Numba-compiled.
+
+    Every inner loop runs over contiguous memory and updates independent entries, so that it
+    vectorises without reordering a sum: ``u_r = B_r alpha`` is accumulated column by column
+    (the factors are symmetric, so the column ``a`` of ``B_r`` is its contiguous row ``a``),
+    and ``v'``, ``v''`` at all the nodes node-wise from the transposed tables. Each entry is the
+    same sum, in the same order, as the dot products it replaces.
     """
     scale = par[o]
     ng = int(par[o + 1])
@@ -253,7 +272,13 @@ def beam_terms(y, par, o, n, Mb, hb, gb):
     t0 = o + 3 + 2 * n
     w0 = t0 + nr * n * n
     d10 = w0 + ng
-    d20 = d10 + ng * n
+    # views indexed by loop counters only (no negative-index fix-up in the inner loops)
+    fac = par[t0:w0].reshape((nr, n, n))
+    wts = par[w0:d10]
+    d1 = par[d10 : d10 + ng * n].reshape((ng, n))
+    d2 = par[d10 + ng * n : d10 + 2 * ng * n].reshape((ng, n))
+    e1 = par[d10 + 2 * ng * n : d10 + 3 * ng * n].reshape((n, ng))  # transposed tables
+    e2 = par[d10 + 3 * ng * n : d10 + 4 * ng * n].reshape((n, ng))
     al = y[2 : 2 + n]
     ad = y[n + 4 :]
     for i in range(n):
@@ -261,20 +286,24 @@ def beam_terms(y, par, o, n, Mb, hb, gb):
         gb[i] = 0.0
         for j in range(n):
             Mb[i, j] = 0.0
-    u = np.empty(n)
+    u = buf[:n]
+    z = buf[n : 2 * n]
+    v1 = buf[2 * n : 2 * n + ng]
+    v2 = buf[2 * n + ng : 2 * n + 2 * ng]
     for r in range(nr):
-        base = t0 + r * n * n
+        for i in range(n):
+            u[i] = 0.0
+            z[i] = 0.0
+        for a in range(n):
+            xa = al[a]
+            ya = ad[a]
+            for i in range(n):
+                bv = fac[r, a, i]
+                u[i] += bv * xa
+                z[i] += bv * ya
         qd = 0.0
         for i in range(n):
-            xs = 0.0
-            ys = 0.0
-            row = base + i * n
-            for a in range(n):
-                bv = par[row + a]
-                xs += bv * al[a]
-                ys += bv * ad[a]
-            u[i] = xs
-            qd += ys * ad[i]
+            qd += z[i] * ad[i]
         for i in range(n):
             ui = u[i]
             hb[i] += ui * qd
@@ -283,19 +312,24 @@ def beam_terms(y, par, o, n, Mb, hb, gb):
     for i in range(n):
         for j in range(i):
             Mb[j, i] = Mb[i, j]
+    for g in range(ng):
+        v1[g] = 0.0
+        v2[g] = 0.0
+    for i in range(n):
+        ai = al[i]
+        for g in range(ng):
+            v1[g] += e1[i, g] * ai
+            v2[g] += e2[i, g] * ai
     v4 = 0.0
     for g in range(ng):
-        v1 = 0.0
-        v2 = 0.0
+        x1 = v1[g]
+        x2 = v2[g]
+        wg = wts[g] * scale
+        v4 += 0.5 * wg * x1 * x1 * x2 * x2
+        c1 = wg * x1 * x2 * x2
+        c2 = wg * x2 * x1 * x1
         for i in range(n):
-            v1 += par[d10 + g * n + i] * al[i]
-            v2 += par[d20 + g * n + i] * al[i]
-        wg = par[w0 + g] * scale
-        v4 += 0.5 * wg * v1 * v1 * v2 * v2
-        c1 = wg * v1 * v2 * v2
-        c2 = wg * v2 * v1 * v1
-        for i in range(n):
-            gb[i] += c2 * par[d20 + g * n + i] + c1 * par[d10 + g * n + i]
+            gb[i] += c2 * d2[g, i] + c1 * d1[g, i]
     tu = 0.0
     for i in range(n):
         for j in range(n):
@@ -304,17 +338,17 @@ def beam_terms(y, par, o, n, Mb, hb, gb):
 
 
 @njit(cache=True)
-def kinematics(y, par, k, ph, o, mc0, s, sd, sdd, th, vt, a1, c2, J):
+def kinematics(y, par, k, ph, o, mc0, s, sd, sdd, th, vt, a1, c2, J, A, f3):
     """Compute the mass's kinematics at one state: fill ``J`` (2 x (n + 2)), return 2-vectors.
 
     Returns ``(vrel_x, vrel_y, a0_x, a0_y, rs_x, rs_y, dr_x, dr_y)``: the velocity relative to
     the cart motion ``J x'``, the velocity-product acceleration ``a_0`` (``r_m'' = J x'' +
     a_0``), ``r_s = d r_m / d s`` and ``s' (d/ds)(J x') + s'^2 r_ss + s'' r_s`` (what the drive's
-    power needs). Numba-compiled; ``docs/model.md``, "Exact kinematics".
+    power needs). ``A`` (n x n) and ``f3`` (n) are scratch for :func:`slope_gram`.
+    Numba-compiled; ``docs/model.md``, "Exact kinematics".
     """
     n = k.size
-    A = np.empty((n, n))
-    f3 = slope_gram(s, k, par, mc0, o, ph, A)
+    slope_gram(s, k, par, mc0, o, ph, A, f3)
     p = y[0]
     q = y[1]
     pd = y[n + 2]

@@ -68,7 +68,7 @@ import numpy as np
 from numba import njit
 
 from .basis import CLOSED_FORM, Basis, ModeBasis, basis_for, mode_eval, mode_integrals, tabulate
-from .exact import beam_terms, check_supported, kinematics, tables
+from .exact import beam_terms, check_supported, kinematics, scratch_size, tables
 from .motion import Motion
 from .params import System
 from .piecewise import pp_eval
@@ -465,23 +465,104 @@ def _accel_point_load(y, par, stiff, f, ph, sd, sdd, th, a1, c2) -> int:
     return STATUS_OK
 
 
+@njit(cache=True, inline="always")
+def _freeze_mass_rows(M, f, n) -> None:
+    """Freeze p and q for the point loads: identity rows of ``M``, zero forces, no coupling.
+
+    Writes the lower triangle the Cholesky solve reads: ``M[0:2, 0:2] = I``, ``M[2 + i, 0] =
+    M[2 + i, 1] = 0`` and ``f[0] = f[1] = 0``, so that ``p'' = q'' = 0``.
+    """
+    M[0, 0] = 1.0
+    M[1, 0] = 0.0
+    M[1, 1] = 1.0
+    f[0] = 0.0
+    f[1] = 0.0
+    for i in range(n):
+        M[2 + i, 0] = 0.0
+        M[2 + i, 1] = 0.0
+
+
 @njit(cache=True)
 def _exact_parts(y, par, stiff, k, ph, s, sd, sdd, th, vt, a1, c2):
     """Beam terms and mass kinematics of the large-amplitude formulation (:mod:`.exact`)."""
     n = stiff.size
     o = N_PAR + 5 * n
-    Mb = np.empty((n, n))
-    hb = np.empty(n)
-    gb = np.empty(n)
-    J = np.empty((2, n + 2))
-    tu, v4 = beam_terms(y, par, o, n, Mb, hb, gb)
-    kin = kinematics(y, par, k, ph, o, N_PAR, s, sd, sdd, th, vt, a1, c2, J)
+    buf = np.empty(scratch_size(par, o, n))  # one allocation, carved into the arrays below
+    nn = n * n
+    Mb = buf[:nn].reshape((n, n))
+    hb = buf[nn : nn + n]
+    gb = buf[nn + n : nn + 2 * n]
+    j0 = nn + 2 * n
+    J = buf[j0 : j0 + 2 * (n + 2)].reshape((2, n + 2))
+    a0 = j0 + 2 * (n + 2)
+    A = buf[a0 : a0 + nn].reshape((n, n))
+    f3 = buf[a0 + nn : a0 + nn + n]
+    tu, v4 = beam_terms(y, par, o, n, Mb, hb, gb, buf[a0 + nn + n :])
+    kin = kinematics(y, par, k, ph, o, N_PAR, s, sd, sdd, th, vt, a1, c2, J, A, f3)
     return Mb, hb, gb, J, tu, v4, kin
 
 
 @njit(cache=True)
 def _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2) -> int:
     """Accelerations of ``formulation = "large_amplitude"`` (:mod:`beamcart.exact`).
+
+    ``M = blockdiag(0, 0, I + M_u) + m J^T J`` is never assembled. The mass's columns of ``J``
+    are the frame's unit vectors, ``Q = (t, n)``, orthonormal, so the p, q block of ``M`` is
+    ``m I`` and the Schur complement on the beam block is ``I + M_u`` itself:
+
+        (I + M_u) alpha'' = f_b - J_a^T (t F_p + n F_q),
+        (p'', q'') = -Q^T a_0 + (F_p, F_q) / m - Q^T J_a alpha'',
+
+    with ``f_b = -(K alpha + c grad V_4 + G + h)`` the beam's own forces, ``F_p``, ``F_q`` the
+    spring and feedback forces on the mass and ``a_0`` its velocity-product acceleration with
+    gravity (the ``-m J^T a_0`` parts of the assembled ``f`` cancel). ``I + M_u`` is factored
+    by Cholesky on the beam block of ``M`` (:func:`_cholesky_solve`; it is positive definite,
+    ``>= I``). ``"force"``: p, q frozen and the beam carries the weight ``m g`` at arc length
+    s. The assembled form is :func:`_accel_exact_dense` (the reference, ``tests``).
+    """
+    n = stiff.size
+    m = par[P_M]
+    grav = par[P_G]
+    gw = N_PAR + 4 * n
+    Mb, hb, gb, J, _tu, _v4, kin = _exact_parts(
+        y, par, stiff, k, ph, ev[0, 0], sd, sdd, th, vt, a1, c2
+    )
+    for i in range(n):
+        for j in range(i + 1):
+            M[2 + i, 2 + j] = Mb[i, j]
+        M[2 + i, 2 + i] += 1.0
+        f[2 + i] = -stiff[i] * y[2 + i] - par[gw + i] - gb[i] - hb[i]
+    if par[P_LOAD] != LOAD_SPRING:  # a massless weight at arc length s
+        f[0] = 0.0
+        f[1] = 0.0
+        for i in range(n):
+            f[2 + i] -= m * grav * ph[0, i]
+        return _cholesky_solve(M[2:, 2:], f[2:])
+    wp2 = par[P_WP2] - gv[0, G_KP]
+    wq2 = par[P_WQ2] - gv[0, G_KQ]
+    fp = -m * (wp2 * (y[0] - par[P_PE]) + gv[0, G_KDP] * y[n + 2])
+    fq = -m * (wq2 * (y[1] - par[P_QE]) + gv[0, G_KDQ] * y[n + 3])
+    tx, ty, nx, ny = J[0, 0], J[1, 0], J[0, 1], J[1, 1]
+    gx = tx * fp + nx * fq
+    gy = ty * fp + ny * fq
+    for i in range(n):
+        f[2 + i] -= J[0, 2 + i] * gx + J[1, 2 + i] * gy
+    status = _cholesky_solve(M[2:, 2:], f[2:])
+    wx = 0.0
+    wy = 0.0
+    for i in range(n):
+        wx += J[0, 2 + i] * f[2 + i]
+        wy += J[1, 2 + i] * f[2 + i]
+    a0x = kin[2] + wx
+    a0y = kin[3] + grav + wy
+    f[0] = fp / m - (tx * a0x + ty * a0y)
+    f[1] = fq / m - (nx * a0x + ny * a0y)
+    return status
+
+
+@njit(cache=True)
+def _accel_exact_dense(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2) -> int:
+    """:func:`_accel_exact` the assembled way: the reference it is tested against.
 
     Assembles ``M = blockdiag(0, 0, I + M_u) + m J^T J`` (positive definite at every state) and
     ``f`` and solves by Cholesky (:func:`_cholesky_solve`). ``"force"``: p, q rows frozen and
@@ -502,14 +583,8 @@ def _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2) ->
         M[2 + i, 2 + i] += 1.0
         f[2 + i] = -stiff[i] * y[2 + i] - par[gw + i] - gb[i] - hb[i]
     if par[P_LOAD] != LOAD_SPRING:  # a massless weight at arc length s
-        M[0, 0] = 1.0
-        M[1, 0] = 0.0
-        M[1, 1] = 1.0
-        f[0] = 0.0
-        f[1] = 0.0
+        _freeze_mass_rows(M, f, n)
         for i in range(n):
-            M[2 + i, 0] = 0.0
-            M[2 + i, 1] = 0.0
             f[2 + i] -= m * grav * ph[0, i]
         return _cholesky_solve(M, f)
     for i in range(n + 2):
@@ -542,22 +617,16 @@ def accel_cholesky_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph,
     n = stiff.size
     m = par[P_M]
     sd, sdd, th, vt, a1, c2 = frame_arrays(t, y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv)
-    if par[P_EXACT] != 0.0:  # assembled and factored by Cholesky already
-        return _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2)
+    if par[P_EXACT] != 0.0:
+        return _accel_exact_dense(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2)
     grav = par[P_G]
     gw = N_PAR + 4 * n
     if par[P_LOAD] != LOAD_SPRING:
         # p, q frozen (identity rows); the beam block carries the mass (rigid) or not (force)
         mb_ = m if par[P_LOAD] == LOAD_RIGID else 0.0
         h = sdd * th + sd * sd * c2 + 2.0 * sd * a1 + grav
-        M[0, 0] = 1.0
-        M[1, 0] = 0.0
-        M[1, 1] = 1.0
-        f[0] = 0.0
-        f[1] = 0.0
+        _freeze_mass_rows(M, f, n)
         for i in range(n):
-            M[2 + i, 0] = 0.0
-            M[2 + i, 1] = 0.0
             for j in range(i + 1):
                 M[2 + i, 2 + j] = mb_ * ph[0, i] * ph[0, j]
             M[2 + i, 2 + i] += 1.0
