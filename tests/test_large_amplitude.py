@@ -541,27 +541,136 @@ def test_moving_cart_difference_is_the_linear_frame_terms():
     assert_allclose(res[1e-5] / res[1e-6], 10.0, rtol=0.1)  # linear in the amplitude
 
 
-def test_validation_table_matches_the_stored_study():
-    """docs/validation.md's ``large-amplitude`` block is the table of the stored study data
-    (``examples/large_amplitude_study.py --write`` reruns it: 16 runs, minutes, not for CI)."""
+@pytest.mark.parametrize("load", ["spring_mass", "force"])
+def test_schur_solve_equals_the_assembled_cholesky(load):
+    """The kernel's solve on ``I + M_u`` equals the assembled ``M`` factored whole, to 1e-12.
+
+    ``Kernel.rhs(reference=True)`` assembles ``blockdiag(0, 0, I + M_u) + m J^T J`` and its
+    ``f`` and factors all of it (the kernel as it was before the Schur form of
+    ``model._accel_exact``). Random systems, gains, times and states on a moving cart, n = 1, 2,
+    4, 8 and 16; modal coordinates and rates of equal curvature (``alpha_i ~ 1 / k_i^2``) with a
+    tip up to ~0.5, where ``M_u`` is no longer small. Largest difference measured 7.6e-14 (spring
+    mass; with p, q frozen the two are the same operations).
+    """
+    rng = np.random.default_rng(1512)
+    motion = moving_profile()
+    worst = 0.0
+    for n in (1, 2, 4, 8, 16):
+        k = cantilever(n).k
+        for _ in range(4):
+            sysm = System(
+                m=rng.uniform(0.05, 2.0), omega_p=rng.uniform(0.5, 30),
+                omega_q=rng.uniform(0.5, 30), p_e=rng.uniform(-0.1, 0.1),
+                q_e=rng.uniform(-0.1, 0.1), n_modes=n,
+                formulation=LA, gravity=rng.uniform(0.0, 2.0), load=load,
+            )  # fmt: skip
+            g = ConstantGains(kp=0.1, kq=-0.2, kdp=0.3, kdq=0.7)
+            kern = make_kernel(sysm, motion, g.schedule(sysm, motion, 20.0), g.kdp, g.kdq)
+            scale = np.concatenate([[0.1, 0.1], 0.25 / k**2])
+            y = rng.normal(size=2 * (n + 2)) * np.concatenate([scale, scale])
+            t = rng.uniform(0.0, 20.0)
+            ref = kern.rhs(t, y, reference=True)
+            new = kern.rhs(t, y)
+            big = np.max(np.abs(ref[n + 2 :]))
+            worst = max(worst, float(np.max(np.abs(new - ref))) / big)
+            assert_allclose(new, ref, rtol=1e-12, atol=1e-12 * big)
+    if load == "spring_mass":  # different arithmetic, not one code path (with p, q frozen
+        assert worst > 0.0  # the identity rows change nothing: the same operations)
+
+
+def test_beam_terms_equal_their_einsum():
+    """``exact.beam_terms`` (vectorisable loops) equals the NumPy contraction of its tables.
+
+    ``M_u = sum_r (B_r alpha)(B_r alpha)^T``, ``h = sum_r (B_r alpha)(alpha'^T B_r alpha')`` and
+    ``c grad V_4`` by the stored Gauss-Legendre rule, from the factors and node tables in the
+    kernel's ``par`` (rows ``(Ng, n)``; the loops read the transposed copy): 1e-12 relative at n
+    = 1, 4, 16 and tip ~0.5.
+    """
+    from beamcart.exact import beam_terms, scratch_size
+    from beamcart.model import N_PAR
+
+    rng = np.random.default_rng(77)
+    for n in (1, 4, 16):
+        sysm = System(m=1.0, n_modes=n, formulation=LA, stiffness_scale=1.1)
+        kern = make_kernel(sysm, Stationary(0.5))
+        par = kern.data.par
+        o = N_PAR + 5 * n
+        ng, nr = int(par[o + 1]), int(par[o + 2])
+        t0 = o + 3 + 2 * n
+        B = par[t0 : t0 + nr * n * n].reshape(nr, n, n)
+        w = par[t0 + nr * n * n : t0 + nr * n * n + ng]
+        d1 = par[t0 + nr * n * n + ng :][: ng * n].reshape(ng, n)
+        d2 = par[t0 + nr * n * n + ng + ng * n :][: ng * n].reshape(ng, n)
+        k = cantilever(n).k
+        for _ in range(3):
+            y = np.zeros(2 * (n + 2))
+            y[2 : n + 2] = rng.normal(size=n) * 0.25 / k**2
+            y[n + 4 :] = rng.normal(size=n) * 0.25
+            Mb, hb, gb = np.empty((n, n)), np.empty(n), np.empty(n)
+            tu, v4 = beam_terms(y, par, o, n, Mb, hb, gb, np.empty(scratch_size(par, o, n)))
+            al, ad = y[2 : n + 2], y[n + 4 :]
+            U = B @ al
+            Mref = U.T @ U
+            href = U.T @ np.einsum("a,rab,b->r", ad, B, ad)
+            v1, v2 = d1 @ al, d2 @ al
+            wc = 1.1 * w
+            gref = d2.T @ (wc * v2 * v1**2) + d1.T @ (wc * v1 * v2**2)
+            assert_allclose(Mb, Mref, rtol=0, atol=1e-12 * np.max(np.abs(Mref)))
+            assert_allclose(hb, href, rtol=0, atol=1e-12 * np.max(np.abs(href)))
+            assert_allclose(gb, gref, rtol=0, atol=1e-12 * np.max(np.abs(gref)))
+            assert_allclose(v4, 0.5 * np.sum(wc * v1**2 * v2**2), rtol=1e-12)
+            assert_allclose(tu, 0.5 * ad @ Mref @ ad, rtol=1e-12)
+
+
+def _load_example(name: str):
     import importlib.util
-    import json
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     sys.path.insert(0, str(root / "examples"))
-    spec = importlib.util.spec_from_file_location(
-        "large_amplitude_study", root / "examples" / "large_amplitude_study.py"
-    )
+    spec = importlib.util.spec_from_file_location(name, root / "examples" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+def test_validation_table_matches_the_stored_study():
+    """docs/validation.md's ``large-amplitude`` block is the table of the stored study data
+    (``examples/large_amplitude_study.py --write`` reruns it: 36 runs, minutes, not for CI),
+    and the claims of the prose around it hold for the data."""
+    import json
+
+    mod = _load_example("large_amplitude_study")  # puts examples/ on the path
     from docblocks import read_block
 
     data = json.loads(mod.DATA.read_text(encoding="utf-8"))
     assert read_block(mod.DOC, "large-amplitude") == mod.table(data)
+    lag1, lag2 = data["set1"]["lagrangian"], data["set2"]["lagrangian"]
     # the smallest amplitude: the formulations agree closely; the error grows with amplitude
     for name in mod.SETS:
-        small = data[name][str(mod.TIPS[0])]
+        small = data[name]["lagrangian"][str(mod.TIPS[0])]
         assert isinstance(small, float) and small < 0.05
+    # Set 2: the small-amplitude error is of linear order (it does not shrink below tip 0.01)
+    assert lag2["0.001"] > 0.5 * lag2["0.01"]
+    # Set 1: it does (at most a tenth of tip 0.01's error is of linear order)
+    assert lag1["0.001"] < 0.1 * lag1["0.01"]
+    # the thesis formulation: tens of percent on Set 1 at every amplitude it runs
+    assert all(v > 0.1 for v in data["set1"]["thesis"].values() if isinstance(v, float))
+
+
+def test_frame_speed_table_matches_the_stored_study():
+    """docs/validation.md's ``frame-speed`` block is the table of the stored study data
+    (``examples/frame_speed_study.py --write`` reruns it: 12 runs)."""
+    import json
+
+    mod = _load_example("frame_speed_study")  # puts examples/ on the path
+    from docblocks import read_block
+
+    data = json.loads(mod.DATA.read_text(encoding="utf-8"))
+    assert read_block(mod.DOC, "frame-speed") == mod.table(data)
+    for _inv, label in mod.SPEEDS:
+        for form in mod.FORMULATIONS:
+            d = data[label]["0.1"][form]
+            assert_allclose(d["cruise_speed"], 1.0 / _inv, rtol=1e-9)
