@@ -39,14 +39,19 @@ lint-check: $(STAMP)
 	$(PY) -m ruff format --check src tests benchmarks examples
 	$(PY) -m mypy
 
+# pytest-xdist: two worker processes, whole test files to one worker (module fixtures once)
+XDIST := -n 2 --dist loadfile
+
 # the everyday suite: lint, then every test but the system tests (processes, clusters, the whole
 # reproduction, the browser) and the slow many-mode cases
 test: lint-check
-	$(PY) -m pytest -m "not slow and not system" -q
+	$(PY) -m pytest -m "not slow and not system" -q $(XDIST)
 
-# everything, as CI runs it (~11 min on 2 cores from a fresh clone)
+# everything, as CI runs it: the library's tests on two workers, then the system tests alone
+# (they time Ctrl-C answers and race real processes, so they get the machine to themselves)
 test-all: lint-check browser
-	$(PY) -m pytest -m "not heavy" -q
+	$(PY) -m pytest -m "not heavy and not system" -q $(XDIST)
+	$(PY) -m pytest -m "system and not heavy" -q
 
 # the larger variants of checks test-all runs smaller (3-mode SymPy derivation of the exact
 # kinematics, its 16-mode energy conservation at tip 0.5): ~20 min more, not in CI
