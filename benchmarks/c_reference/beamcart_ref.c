@@ -5,7 +5,7 @@
  * `repeat` times with the same adaptive embedded Runge-Kutta loop as beamcart.integrate.rk_run
  * (SciPy's step-size controller, SciPy's initial step, y_new formed as stage s, dense output
  * only for steps that contain samples) on the same right-hand side as beamcart.model.rhs_arrays
- * (closed-form clamped-free modes, piecewise-polynomial motion and gains, the Sherman-Morrison
+ * (closed-form clamped-free modes, spring-mass load, small-slope formulations, piecewise-polynomial motion and gains, the Sherman-Morrison
  * solve), in the same order of operations, and writes the samples.
  *
  *   cc -O3 -march=native -ffp-contract=off -o beamcart_ref beamcart_ref.c -lm
@@ -23,7 +23,9 @@
 #include <string.h>
 #include <time.h>
 
-enum { P_M, P_WP2, P_WQ2, P_PE, P_QE, P_LAGR, P_ANALYTIC, N_PAR };
+/* beamcart.model.PAR_FIELDS; after them 4 constants per mode, then the n modal loads of the
+ * beam's own weight (gravity * int phi_i dx) */
+enum { P_M, P_WP2, P_WQ2, P_PE, P_QE, P_LAGR, P_ANALYTIC, P_LOAD, P_G, P_EXACT, N_PAR };
 enum { G_KP, G_KQ, G_KDP, G_KDQ, N_GAIN };
 
 typedef struct {
@@ -114,16 +116,18 @@ static inline int rhs(Model *md, double t, const double *y, double *dy) {
     const double wp2 = par[P_WP2] - gv[G_KP];
     const double wq2 = par[P_WQ2] - gv[G_KQ];
     const double lagr = par[P_LAGR];
+    const double grav = par[P_G];
+    const double *gw = par + N_PAR + 4 * n; /* the beam's own weight, modal loads */
     const double fp = -m * (sdd + sd * a1 * th + vt * (sd * c2 + a1) + wp2 * (p - par[P_PE]) +
                             gv[G_KDP] * pd);
-    const double fq = -m * (sd * a1 + wq2 * (q - par[P_QE]) + gv[G_KDQ] * qd);
-    const double g0 = sdd * th + sd * (sd + pd) * c2 + (2.0 * sd + pd) * a1;
+    const double fq = -m * (sd * a1 + wq2 * (q - par[P_QE]) + gv[G_KDQ] * qd + grav);
+    const double g0 = sdd * th + sd * (sd + pd) * c2 + (2.0 * sd + pd) * a1 + grav;
     const double g1 = lagr * (sd * (sd + pd) * th - pd * vt + sd * qd);
     const double u = th * fp + fq;
     double phr = 0.0, phi2 = 0.0;
     for (int64_t i = 0; i < n; i++) {
         const double f0 = ph[i];
-        const double r = -md->stiff[i] * y[2 + i] - m * (f0 * g0 + ph[n + i] * g1) - f0 * u;
+        const double r = -md->stiff[i] * y[2 + i] - gw[i] - m * (f0 * g0 + ph[n + i] * g1) - f0 * u;
         f[2 + i] = r;
         phr += f0 * r;
         phi2 += f0 * f0;
@@ -346,7 +350,7 @@ int main(int argc, char **argv) {
     tb.S = rdi(fp); tb.s = rdi(fp); tb.degree = rdi(fp); tb.error_kind = rdi(fp);
     int64_t n_out = rdi(fp);
     const int64_t n = md.n;
-    md.par = rd(fp, N_PAR + 4 * n);
+    md.par = rd(fp, N_PAR + 5 * n);
     md.stiff = rd(fp, n);
     md.k = rd(fp, n);
     md.mb = rd(fp, md.mp + 1);
@@ -366,7 +370,10 @@ int main(int argc, char **argv) {
     double *y0 = rd(fp, ny);
     double *t_out = rd(fp, n_out);
     fclose(fp);
-    if (md.par[P_ANALYTIC] == 0.0) { fprintf(stderr, "only the closed-form basis is ported\n"); return 2; }
+    if (md.par[P_ANALYTIC] == 0.0 || md.par[P_LOAD] != 0.0 || md.par[P_EXACT] != 0.0) {
+        fprintf(stderr, "only the closed-form basis and the spring-mass load are ported\n");
+        return 2;
+    }
     md.ph = calloc(3 * n, sizeof(double));
     md.f = calloc(n + 2, sizeof(double));
     double *y_out = calloc(n_out * ny, sizeof(double));
