@@ -3,7 +3,8 @@
 Both versions run the same Set-2 traverse (m = 1, omega_p = 24, omega_q = 20,
 InternalResonanceController kdp = kdq = 0.3, Trapezoid, Initial(tip=0.1, p=1e-5, q=1e-5),
 t_end = 400, rtol = 1e-8, atol = 1e-11, samples every 0.01) and their compiled right-hand
-side alone in a tight compiled loop. Each version runs in its own worker process
+side alone in a tight compiled loop (compiled with the reference-count option of that version's
+``rk_run``, i.e. as its loop evaluates the RHS). Each version runs in its own worker process
 (``PYTHONPATH`` = its ``src``, its own numba cache), the two alternating ``--rounds`` times
 (old, new, old, new, ...), each worker timing ``--repeat`` runs after a warm-up run; the minimum
 CPU (process) time over all of a version's runs is reported, so load from other processes
@@ -61,7 +62,12 @@ def worker(repeat: int, tip_file: str | None) -> dict:
     cold, r = run()  # compile or cache load, and the gain schedule's tuning
     cpus = [run()[0] for _ in range(repeat)]
 
-    @numba.njit
+    from beamcart.integrate import rk_run
+
+    # the RHS compiled as that version's rk_run compiles it (with or without reference counts)
+    nrt = rk_run.targetoptions.get("_nrt", True)
+
+    @numba.njit(_nrt=nrt)
     def loop(reps, y, dy, data, work):
         par, stiff, k, bb, bc_, _tip, mb, mc, gb, gc_ = data
         M, fw, ph, ev, gv = work

@@ -3,10 +3,15 @@
 Both evaluate the same RHS (``beamcart.model.rhs_arrays`` and ``rhs`` of
 ``benchmarks/c_reference/beamcart_ref.c``) in a tight loop at the initial state of Set 2, at
 ``t = 0.37 + 1e-6 i`` (the C program's own RHS loop, 10^6 calls; numba's the same loop compiled
-around the inlined ``rhs_arrays``). The two alternate ``--rounds`` times in this process (the C
-program is a subprocess); CPU seconds, the minimum of all rounds is reported, so load from
-other processes affects both alike. ``--asm`` also lists the calls left in the machine code of
-numba's loop and of the C port's ``rhs`` (compiled with ``-S``), and their sizes.
+around the inlined ``rhs_arrays``). numba's loop is compiled in three variants: numba's
+defaults (as ``rk_run`` was compiled before), ``_nrt=False`` (no reference counting, as
+``integrate.rk_run`` is compiled now) and ``_nrt=False`` with ``error_model="numpy"``. The
+variants and the C program alternate ``--rounds`` times in this process (the C program is a
+subprocess); CPU time per call, the minimum of all rounds, so load from other processes
+affects all alike; the results of the variants are checked to be identical. For each variant
+the reference-count calls left in the LLVM IR of the loop are counted (``NRT_incref``,
+``NRT_decref``: each an atomic ``lock inc``/``lock dec`` of the array's meminfo); ``--asm``
+also lists the calls in the machine code of the default loop and of the C port.
 
     .venv/bin/python benchmarks/bench_rhs_vs_c.py [--rounds 5] [--asm]
 """
@@ -36,29 +41,58 @@ from beamcart.model import rhs_arrays  # noqa: E402
 C_FLAGS = ["-O3", "-march=native", "-ffp-contract=off"]
 
 
-@numba.njit
-def rhs_loop(reps, y, dy, data, work):
-    """The RHS ``reps`` times, as the C program's loop calls it."""
-    par, stiff, k, bb, bc_, _tip, mb, mc, gb, gc_ = data
-    M, fw, ph, ev, gv = work
-    acc = 0.0
-    for i in range(reps):
-        rhs_arrays(0.37 + 1e-6 * i, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph,
-                   ev, gv)  # fmt: skip
-        acc += dy[5]
-    return acc
+VARIANTS = {
+    "numba defaults": {},
+    "_nrt=False (rk_run now)": {"_nrt": False},
+    '_nrt=False, error_model="numpy"': {"_nrt": False, "error_model": "numpy"},
+}
 
 
-def numba_us(kern, y, reps: int) -> float:
-    dy = np.empty_like(y)
+def make_loop(options: dict):
+    @numba.njit(**options)
+    def rhs_loop(reps, y, dy, data, work):
+        """The RHS ``reps`` times, as the C program's loop calls it."""
+        par, stiff, k, bb, bc_, _tip, mb, mc, gb, gc_ = data
+        M, fw, ph, ev, gv = work
+        acc = 0.0
+        for i in range(reps):
+            rhs_arrays(0.37 + 1e-6 * i, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw,
+                       ph, ev, gv)  # fmt: skip
+            acc += dy[5]
+        return acc
+
+    return rhs_loop
+
+
+def numba_us(loop, kern, y, dy, reps: int) -> float:
     c0 = time.process_time()
-    rhs_loop(reps, y, dy, kern.data, kern.work)
+    loop(reps, y, dy, kern.data, kern.work)
     return (time.process_time() - c0) / reps * 1e6
 
 
+def refcount_calls(loop) -> tuple[int, int]:
+    """``NRT_incref`` and ``NRT_decref`` calls in the LLVM IR of the loop's own function."""
+    ir = loop.inspect_llvm(loop.signatures[0])
+    body = re.search(r"\ndefine [^\n]*rhs_loop.*?\n}\n", ir, re.S)
+    text = body.group(0) if body else ""
+    return text.count("@NRT_incref("), text.count("@NRT_decref(")
+
+
 def calls(asm: str) -> collections.Counter:
-    """Targets of ``call`` instructions in x86 assembly."""
-    return collections.Counter(m.group(1) for m in re.finditer(r"\bcall[lq]?\s+\*?(\S+)", asm))
+    """Targets of ``call`` instructions in x86 assembly (numba calls through a register loaded
+    by ``movabsq $symbol``: the last symbol loaded into it is named)."""
+    reg: dict[str, str] = {}
+    out: collections.Counter = collections.Counter()
+    for line in asm.splitlines():
+        m = re.match(r"\s*movabsq\s+\$([A-Za-z_][\w.@]*),\s*(%\w+)", line)
+        if m:
+            reg[m.group(2)] = m.group(1)
+            continue
+        m = re.match(r"\s*call[lq]?\s+(\*?)(\S+)", line)
+        if m:
+            target = m.group(2)
+            out[reg.get(target, target) if m.group(1) else target] += 1
+    return out
 
 
 def main(argv=None) -> int:
@@ -81,22 +115,38 @@ def main(argv=None) -> int:
         src = HERE / "c_reference" / "beamcart_ref.c"
         subprocess.run([cc, *C_FLAGS, "-o", str(exe), str(src), "-lm"], check=True)
         solve = S.c_reference(exe, "DOP853", tmp, 1)
-        rhs_loop(10, y0.copy(), np.empty_like(y0), kern.data, kern.work)  # compile
-        nb, c = [], []
+        loops = {name: make_loop(opt) for name, opt in VARIANTS.items()}
+        dys = {}
+        for name, loop in loops.items():  # compile (uncached: the IR can be inspected)
+            dys[name] = np.empty_like(y0)
+            loop(10, y0.copy(), dys[name], kern.data, kern.work)
+        nb: dict[str, list[float]] = {name: [] for name in loops}
+        c = []
         for _ in range(args.rounds):
-            nb.append(numba_us(kern, y0.copy(), args.reps))
+            for name, loop in loops.items():
+                nb[name].append(numba_us(loop, kern, y0.copy(), dys[name], args.reps))
             solve(1e-6)  # a short run; the program then times its RHS loop (10^6 calls)
             c.append(S.c_rhs_us)
+        first = next(iter(dys.values()))
+        same = all(np.array_equal(d, first) for d in dys.values())
+        cmin = min(c)
         print(f"RHS alone, Set 2 (4 modes), min of {args.rounds} alternating rounds, CPU:")
-        print(f"  numba {min(nb):.3f} us   C {min(c):.3f} us   numba / C {min(nb) / min(c):.2f}x")
-        print(f"  (all rounds: numba {' '.join(f'{x:.3f}' for x in nb)}; "
-              f"C {' '.join(f'{x:.3f}' for x in c)})")  # fmt: skip
+        print(f"  {'C port (cc ' + ' '.join(C_FLAGS) + ')':44s} {cmin:.3f} us   1.00x")
+        for name, loop in loops.items():
+            ninc, ndec = refcount_calls(loop)
+            print(f"  numba, {name:37s} {min(nb[name]):.3f} us   {min(nb[name]) / cmin:.2f}x"
+                  f"   NRT_incref {ninc:3d}, NRT_decref {ndec:3d} in the loop's IR")  # fmt: skip
+        print(f"  results of the variants identical: {same}")
+        for name, xs in nb.items():
+            print(f"  (all rounds, {name}: {' '.join(f'{x:.3f}' for x in xs)})")
+        print(f"  (all rounds, C: {' '.join(f'{x:.3f}' for x in c)})")
         if args.asm:
+            rhs_loop = loops["numba defaults"]
             sig = rhs_loop.signatures[0]
             nasm = rhs_loop.inspect_asm(sig)
             subprocess.run([cc, *C_FLAGS, "-S", "-o", str(tmp / "ref.s"), str(src)], check=True)
             casm = (tmp / "ref.s").read_text()
-            print(f"numba loop: {len(nasm.splitlines())} lines of asm; calls:")
+            print(f"numba loop (defaults): {len(nasm.splitlines())} lines of asm; calls:")
             for name, cnt in calls(nasm).most_common():
                 print(f"  {cnt:4d} {name}")
             print(f"C port (whole file): {len(casm.splitlines())} lines of asm; calls:")

@@ -12,7 +12,9 @@ plugged in the way each one takes a function:
   new array, as that API requires), its C++ loop through ``nbsolve2_ivp`` (a numba ``cfunc``
   compiled around the same RHS; DOP853 and, for the Verner question, Vern7/Vern8; the model's
   arrays passed at run time in ``args``, and once more frozen into the callback as compile-time
-  constants, "constants") and through ``pysolve_ivp`` (the C++ loop calling a Python function);
+  constants, "constants"; both once more compiled with numba's ``_nrt=False``, no reference
+  counting, as beamcart's own loop is) and through ``pysolve_ivp`` (the C++ loop calling a
+  Python function);
 * a C port of beamcart's loop and RHS (``benchmarks/c_reference/beamcart_ref.c``), compiled if
   ``cc`` exists (skipped otherwise): the C limit of the same algorithm.
 
@@ -170,7 +172,7 @@ class Solvers:
 
         return solve
 
-    def cyrk_cfunc_address(self, constants: bool) -> tuple[int, np.ndarray]:
+    def cyrk_cfunc_address(self, constants: bool, nrt: bool = True) -> tuple[int, np.ndarray]:
         """A C callback ``(dy, t, y, args)`` around the RHS, and the ``args`` it needs.
 
         ``constants``: the model's arrays are closure variables of the callback, which numba
@@ -178,9 +180,18 @@ class Solvers:
         then knows n, m, the breaks... and specialises on them). Otherwise they travel in
         ``args`` with the workspace, as beamcart's own loop receives them (views are cut from
         ``args`` at every call). The workspace always travels in ``args`` (it is written).
+        ``nrt=False``: the callback compiled without reference counting (numba's private
+        ``_nrt=False``, as beamcart's ``rk_run``); otherwise as CyRK's ``nb_diffeq_addr`` does.
         """
+        import numba
         from CyRK import nb_diffeq_addr
+        from CyRK.nb.numba_solver import cyjit_sig
         from numba import carray
+
+        def address(fun) -> int:
+            if nrt:
+                return nb_diffeq_addr(fun)
+            return numba.cfunc(cyjit_sig, _nrt=False)(fun).address
 
         d = self.kern.data
         n = self.n
@@ -203,7 +214,7 @@ class Solvers:
                 gv = ws[nM + nf + nph + 3 : nws].reshape((3, 4))
                 rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
 
-            return nb_diffeq_addr(diffeq), np.zeros(nws)
+            return address(diffeq), np.zeros(nws)
         parts = [d.par, d.stiff, d.k, d.mb, d.mc, d.gb, d.gc]
         offs = np.cumsum([nws] + [a.size for a in parts])
         o = tuple(int(x) for x in offs)
@@ -231,7 +242,7 @@ class Solvers:
             rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
 
         args = np.concatenate([np.zeros(nws)] + [np.ravel(a) for a in parts])
-        return nb_diffeq_addr(diffeq), args
+        return address(diffeq), args
 
     def cyrk_cpp(self, method: str, addr_args: tuple[int, np.ndarray]) -> Callable:
         from CyRK import nbsolve2_ivp
@@ -310,7 +321,9 @@ def rhs_alone_us(kern, reps: int = 200_000) -> float:
     """The compiled RHS in a tight compiled loop, as the integrator calls it (us per call)."""
     import numba
 
-    @numba.njit
+    from beamcart.integrate import rk_run
+
+    @numba.njit(_nrt=rk_run.targetoptions.get("_nrt", True))  # as rk_run compiles it
     def loop(reps, y, dy, data, work):
         par, stiff, k, bb, bc_, _tip, mb, mc, gb, gc_ = data
         M, fw, ph, ev, gv = work
@@ -385,6 +398,12 @@ def main(argv=None) -> int:
         for meth in ("DOP853", "Vern7", "Vern8"):
             solvers[f"CyRK C++ {meth} (nbsolve2_ivp)"] = S.cyrk_cpp(meth, runtime)
         solvers["CyRK C++ DOP853 (nbsolve2_ivp, constants)"] = S.cyrk_cpp("DOP853", frozen)
+        solvers["CyRK C++ DOP853 (nbsolve2_ivp, _nrt=False)"] = S.cyrk_cpp(
+            "DOP853", S.cyrk_cfunc_address(constants=False, nrt=False)
+        )
+        solvers["CyRK C++ DOP853 (nbsolve2_ivp, constants, _nrt=False)"] = S.cyrk_cpp(
+            "DOP853", S.cyrk_cfunc_address(constants=True, nrt=False)
+        )
         solvers["CyRK C++ DOP853 (pysolve_ivp)"] = S.cyrk_py("DOP853")
     except ImportError as exc:
         cyrk_version = None

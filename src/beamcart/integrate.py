@@ -34,7 +34,15 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 from scipy.integrate._ivp.rk import RK45 as _SciPyRK45
 from scipy.integrate._ivp.rk import RungeKutta
 
-from .model import STATUS_OK, KernelData, Workspace, measure_into, rhs_arrays, rhs_call
+from .model import (
+    NO_REFCOUNT,
+    STATUS_OK,
+    KernelData,
+    Workspace,
+    measure_into,
+    rhs_arrays,
+    rhs_call,
+)
 from .params import check_real
 
 __all__ = [
@@ -675,7 +683,12 @@ def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work) -> float:
     return min(100.0 * h0, h1, interval, opts.max_step)
 
 
-@njit(cache=True)
+# no reference counting in the loop (model.NO_REFCOUNT): it allocates nothing and its caller
+# owns the arrays; with it, every array bound to an argument of the inlined RHS's helpers is
+# incremented and decremented atomically (108 call sites in the IR of a loop around the RHS),
+# which numba's refcount pruning cannot remove across the helpers' branches
+# (docs/performance.md, "Why numba's RHS was slower than C")
+@njit(cache=True, **NO_REFCOUNT)
 def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_out, counters):
     """Advance the solution from ``state[0]`` with step ``state[1]`` (0 = choose one).
 

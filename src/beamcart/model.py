@@ -62,7 +62,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -137,6 +137,14 @@ N_DIAG = len(DIAG_COLUMNS)
 
 STATUS_OK = 0
 STATUS_SINGULAR = 1  # mass matrix lost positive definiteness
+
+#: numba options of the compiled routines that evaluate the right-hand side in a hot loop
+#: (:func:`rhs_call`, :func:`beamcart.integrate.rk_run`): no reference counting (numba's
+#: ``_nrt=False``). They allocate nothing (numba refuses to compile an allocation without it)
+#: and their caller owns the arrays; with it, each array bound to an argument of an inlined
+#: helper costs an atomic increment and decrement per call, which made the RHS 2.3-2.5x slower
+#: (``docs/performance.md``, "Why numba's RHS was slower than C").
+NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
 
 
 class KernelData(NamedTuple):
@@ -634,9 +642,13 @@ def rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def rhs_call(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
-    """:func:`rhs_arrays` as a call, for the cold call sites (not inlined: less code to compile)."""
+    """:func:`rhs_arrays` as a call, for the cold call sites (not inlined: less code to compile).
+
+    Compiled without reference counting (:data:`NO_REFCOUNT`), as
+    :func:`beamcart.integrate.rk_run`.
+    """
     return rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv)
 
 
