@@ -11,9 +11,10 @@ subprocess); CPU time per call, the minimum of all rounds, so load from other pr
 affects all alike; the results of the variants are checked to be identical. For each variant
 the reference-count calls left in the LLVM IR of the loop are counted (``NRT_incref``,
 ``NRT_decref``: each an atomic ``lock inc``/``lock dec`` of the array's meminfo); ``--asm``
-also lists the calls in the machine code of the default loop and of the C port.
+also lists the calls in the machine code of the default loop and of the C port; ``--loop``
+also times the whole Set-2 integration (beamcart's compiled loop alone against the C port).
 
-    .venv/bin/python benchmarks/bench_rhs_vs_c.py [--rounds 5] [--asm]
+    .venv/bin/python benchmarks/bench_rhs_vs_c.py [--rounds 5] [--asm] [--loop]
 """
 
 from __future__ import annotations
@@ -100,6 +101,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--reps", type=int, default=1_000_000)
     ap.add_argument("--asm", action="store_true", help="list the calls in both machine codes")
+    ap.add_argument("--loop", action="store_true",
+                    help="also the whole integration (rtol 1e-8, samples every 0.01): beamcart's "
+                    "loop alone (integrate_prepared) against the C port, alternating")  # fmt: skip
     args = ap.parse_args(argv)
     cc = shutil.which("cc")
     if cc is None:
@@ -140,6 +144,23 @@ def main(argv=None) -> int:
         for name, xs in nb.items():
             print(f"  (all rounds, {name}: {' '.join(f'{x:.3f}' for x in xs)})")
         print(f"  (all rounds, C: {' '.join(f'{x:.3f}' for x in c)})")
+        if args.loop:
+            S2 = Solvers(case, np.linspace(0.0, case["t_end"], 40001))
+            run_c = S2.c_reference(exe, "DOP853", tmp, 3)
+            run_nb = S2.beamcart_loop("DOP853")
+            run_nb(1e-4)  # compile or load
+            lo, cl = [], []
+            for _ in range(args.rounds):
+                for _ in range(3):
+                    out = run_nb(1e-8)
+                    lo.append(S2.loop_cpu)
+                outc = run_c(1e-8)
+                cl.append(S2.c_cpu)
+            print(f"Set 2 integration, rtol 1e-8, min of {args.rounds} alternating rounds "
+                  f"(3 runs each), CPU: beamcart loop {min(lo):.4f} s, C port {min(cl):.4f} s, "
+                  f"ratio {min(lo) / min(cl):.2f}x; steps {out[2]} / {outc[2]}, RHS evaluations "
+                  f"{out[3]} / {outc[3]}; max tip difference "
+                  f"{float(np.max(np.abs(out[1] - outc[1]))):.1e}")  # fmt: skip
         if args.asm:
             rhs_loop = loops["numba defaults"]
             sig = rhs_loop.signatures[0]

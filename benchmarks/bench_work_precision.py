@@ -12,9 +12,9 @@ plugged in the way each one takes a function:
   new array, as that API requires), its C++ loop through ``nbsolve2_ivp`` (a numba ``cfunc``
   compiled around the same RHS; DOP853 and, for the Verner question, Vern7/Vern8; the model's
   arrays passed at run time in ``args``, and once more frozen into the callback as compile-time
-  constants, "constants"; both once more compiled with numba's ``_nrt=False``, no reference
-  counting, as beamcart's own loop is) and through ``pysolve_ivp`` (the C++ loop calling a
-  Python function);
+  constants, "constants"; both once more calling ``model.rhs_call``, compiled without
+  reference counting as beamcart's own loop is, "_nrt=False") and through ``pysolve_ivp`` (the
+  C++ loop calling a Python function);
 * a C port of beamcart's loop and RHS (``benchmarks/c_reference/beamcart_ref.c``), compiled if
   ``cc`` exists (skipped otherwise): the C limit of the same algorithm.
 
@@ -180,18 +180,17 @@ class Solvers:
         then knows n, m, the breaks... and specialises on them). Otherwise they travel in
         ``args`` with the workspace, as beamcart's own loop receives them (views are cut from
         ``args`` at every call). The workspace always travels in ``args`` (it is written).
-        ``nrt=False``: the callback compiled without reference counting (numba's private
-        ``_nrt=False``, as beamcart's ``rk_run``); otherwise as CyRK's ``nb_diffeq_addr`` does.
+        ``nrt=False``: the callback calls ``model.rhs_call`` (compiled without reference
+        counting, as beamcart's ``rk_run``; a cfunc itself cannot be, numba's ``carray`` needs
+        it) instead of inlining ``rhs_arrays``. The arrays cut from ``args`` (or frozen) carry
+        no meminfo, so their reference counts are calls that test a null pointer either way.
         """
-        import numba
         from CyRK import nb_diffeq_addr
-        from CyRK.nb.numba_solver import cyjit_sig
         from numba import carray
 
-        def address(fun) -> int:
-            if nrt:
-                return nb_diffeq_addr(fun)
-            return numba.cfunc(cyjit_sig, _nrt=False)(fun).address
+        from beamcart.model import rhs_call
+
+        rhs = rhs_arrays if nrt else rhs_call
 
         d = self.kern.data
         n = self.n
@@ -212,9 +211,9 @@ class Solvers:
                 ph = ws[nM + nf : nM + nf + nph].reshape((3, n))
                 ev = ws[nM + nf + nph : nM + nf + nph + 3].reshape((3, 1))
                 gv = ws[nM + nf + nph + 3 : nws].reshape((3, 4))
-                rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
+                rhs(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
 
-            return address(diffeq), np.zeros(nws)
+            return nb_diffeq_addr(diffeq), np.zeros(nws)
         parts = [d.par, d.stiff, d.k, d.mb, d.mc, d.gb, d.gc]
         offs = np.cumsum([nws] + [a.size for a in parts])
         o = tuple(int(x) for x in offs)
@@ -239,10 +238,10 @@ class Solvers:
             mc = ws[o[4] : o[5]].reshape(mcs)
             gb = ws[o[5] : o[5] + ngb]
             gc_ = ws[o[6] : o[7]].reshape(gcs)
-            rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
+            rhs(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
 
         args = np.concatenate([np.zeros(nws)] + [np.ravel(a) for a in parts])
-        return address(diffeq), args
+        return nb_diffeq_addr(diffeq), args
 
     def cyrk_cpp(self, method: str, addr_args: tuple[int, np.ndarray]) -> Callable:
         from CyRK import nbsolve2_ivp
