@@ -126,7 +126,9 @@ def main(argv=None) -> int:
     reps = 200_000
     import numba
 
-    @numba.njit(cache=False)
+    from beamcart.integrate import rk_run
+
+    @numba.njit(cache=False, _nrt=rk_run.targetoptions.get("_nrt", True))  # as rk_run compiles it
     def loop(reps, y, dy, data, work):
         # as the compiled integrator calls it: the bundles unpacked once, arrays passed
         par, stiff, k, bb, bc, _tip, mb, mc, gb, gc = data
