@@ -1,6 +1,8 @@
 """Sweeps: grids, executors, resume after a kill (issue: fast path and sweeps)."""
 
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -104,7 +106,12 @@ def test_resume_after_kill_gives_identical_table(tmp_path):
     done_at_kill = len(list(runs.glob("run_*.json")))
     assert 3 <= done_at_kill < 32, done_at_kill  # really interrupted mid-sweep
     assert not (out / "table.nc").exists()
-    assert not list(runs.glob("*.tmp"))  # atomic writes: no half-written run file counts
+    # atomic writes: every run record there is whole; a kill during a write can leave only that
+    # write's temporary (.run_<i>_<hash>.json.<8 chars>.tmp), which counts as no result
+    for f in runs.glob("run_*.json"):
+        json.loads(f.read_text())
+    for f in runs.glob("*.tmp"):
+        assert re.fullmatch(r"\.run_\d+_[0-9a-f]+\.json\.[a-z0-9_]{8}\.tmp", f.name), f.name
     assert main(["sweep", str(spec), "--out", str(out), "--executor", "serial", "-q"]) == 0
     ref_out = tmp_path / "clean"
     assert main(["sweep", str(spec), "--out", str(ref_out), "--executor", "serial", "-q"]) == 0
