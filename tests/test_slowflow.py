@@ -282,6 +282,33 @@ def test_step_halving_changes_the_slow_flow_little():
         assert np.max(np.abs(ea - eb)) / np.max(eb) < 2e-3, name
 
 
+def test_memoised_path_gives_the_cold_result_in_a_velocity_gain_sweep():
+    # solve memoises the schedule and the modes per tuning and path, not per velocity gains:
+    # a K_dp, K_dq sweep must reuse them and still give, bit for bit, what a cold call gives
+    cfg = load_config("examples/set2.toml")
+    ctl = cfg.bound_controller
+    args = (cfg.plant_system, cfg.motion, cfg.initial)
+    sf.clear_cache()
+    sf.solve(*args, ctl, cfg.t_end)
+    paths = dict(sf._PATHS)
+    for kdp, kdq in [(0.0, 0.0), (0.5 * ctl.kdp, 2.0 * ctl.kdq + 0.01)]:
+        c = dataclasses.replace(ctl, kdp=kdp, kdq=kdq)
+        for damped_rates in (False, True):
+            warm = sf.solve(*args, c, cfg.t_end, damped_rates=damped_rates)
+            assert sf._PATHS.keys() == paths.keys()
+            assert all(sf._PATHS[k][3] is v[3] for k, v in paths.items())  # reused, not rebuilt
+            sf.clear_cache()
+            cold = sf.solve(*args, c, cfg.t_end, damped_rates=damped_rates)
+            paths = dict(sf._PATHS)
+            assert warm.step == cold.step
+            assert np.array_equal(warm.A, cold.A) and np.array_equal(warm.theta, cold.theta)
+            assert np.array_equal(warm.envelope("tip"), cold.envelope("tip"))
+    # and the velocity gains do change the result (the memo does not freeze them)
+    a = sf.solve(*args, dataclasses.replace(ctl, kdp=0.0, kdq=0.0), cfg.t_end)
+    b = sf.solve(*args, ctl, cfg.t_end)
+    assert not np.allclose(a.amplitudes[-1], b.amplitudes[-1], rtol=1e-3)
+
+
 def test_quadratic_coefficients_from_the_tensors_equal_the_symbolic_table():
     # the damped_rates option computes the quadratic rows numerically from P, R, S, T; with
     # kappa = 0 that must be the SymPy-derived table, term for term (an independent check of both)

@@ -62,7 +62,7 @@ from numba import njit
 from .basis import cantilever, mode_table
 from .control import ConstantGains, is_sampled
 from .metrics import envelope as _metrics_envelope
-from .model import G_KDP, G_KDQ, G_KP, G_KQ, gain_pieces
+from .model import G_KP, G_KQ, NO_REFCOUNT, gain_pieces
 from .motion import Motion
 from .params import Initial, System, check_real
 from .piecewise import pp_table
@@ -641,22 +641,18 @@ class ModalCoefficients:
 
 _SCHEDULES: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
 _SCHEDULES_MAX = 64
+_PATHS: dict[tuple[Any, ...], tuple[list[tuple[float, float]], np.ndarray, np.ndarray, _Path]] = {}
+_PATHS_MAX = 16
 
 
 def clear_cache() -> None:
-    """Forget the memoised gain schedules (benchmarks time the schedule's cost with it)."""
+    """Forget the memoised gain schedules and modes (benchmarks time their cost with it)."""
     _SCHEDULES.clear()
+    _PATHS.clear()
 
 
-def _schedule(
-    system: System, motion: Motion, ctl: Any, t_end: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """``ctl.schedule(system, motion, t_end)``, memoised per controller tuning and path.
-
-    The schedule of ``(K_p, K_q)`` depends on the controller's fields but not on its velocity
-    gains (:func:`beamcart.model.gain_pieces` adds those), so a sweep over ``kdp``, ``kdq``
-    builds it once; unhashable controllers are not memoised.
-    """
+def _tuning_key(system: System, motion: Motion, ctl: Any, t_end: float) -> tuple[Any, ...] | None:
+    """Return what the schedule of ``(K_p, K_q)`` depends on (None: unhashable controller)."""
     known = isinstance(ctl, ConstantGains) or type(ctl).__name__ == "InternalResonanceController"
     tmpl = dataclasses.replace(ctl, kdp=0.0, kdq=0.0) if known else ctl
     key = (
@@ -670,9 +666,25 @@ def _schedule(
         float(t_end),
     )
     try:
-        hit = _SCHEDULES.get(key)
-    except TypeError:  # an unhashable controller
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+def _schedule(
+    system: System, motion: Motion, ctl: Any, t_end: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``ctl.schedule(system, motion, t_end)``, memoised per controller tuning and path.
+
+    The schedule of ``(K_p, K_q)`` depends on the controller's fields but not on its velocity
+    gains (:func:`beamcart.model.gain_pieces` adds those), so a sweep over ``kdp``, ``kdq``
+    builds it once; unhashable controllers are not memoised.
+    """
+    key = _tuning_key(system, motion, ctl, t_end)
+    if key is None:  # an unhashable controller
         return ctl.schedule(system, motion, t_end)
+    hit = _SCHEDULES.get(key)
     if hit is None:
         hit = ctl.schedule(system, motion, t_end)
         if len(_SCHEDULES) >= _SCHEDULES_MAX:
@@ -702,9 +714,9 @@ def _basis(n: int) -> Any:
 
 
 @njit(cache=True)
-def _assemble(sd, sdd, wp2, wq2, kdp, kdq, dkp, dkq, tab3, stiff, m, L):
-    """Compiled body of :func:`modal_coefficients` (the formulas of its docstring)."""
-    nt = sd.size
+def _modes(wp2, wq2, tab3, stiff, m):
+    """Mass-normalised modes ``Phi`` and ``Omega^2`` at every point (the velocity gains aside)."""
+    nt = wp2.size
     n = stiff.size
     nb = n + 1
     nx = n + 2
@@ -785,7 +797,15 @@ def _assemble(sd, sdd, wp2, wq2, kdp, kdq, dkp, dkq, tab3, stiff, m, L):
         prev[:, :] = Phi[a]
         for c in range(nx):
             Phi[a, :, c] *= flip[c]
-    # coefficients
+    return Phi, om2
+
+
+@njit(cache=True)
+def _coefficients(Phi, om2, sd, sdd, kdp, kdq, dkp, dkq, tab3, m, L):
+    """``dOmega, D, G, R, S, T`` from the modes (:func:`_modes`) and the cart state and gains."""
+    nt = sd.size
+    n = tab3.shape[2]
+    nx = n + 2
     r = 3
     domega = np.zeros((nt, nx))
     D = np.zeros((nt, nx, nx))
@@ -856,7 +876,128 @@ def _assemble(sd, sdd, wp2, wq2, kdp, kdq, dkp, dkq, tab3, stiff, m, L):
                     S[a, i, j, k] = -m * (
                         Pp[i] * w0[j] * w1[k] + w0[i] * Pp[j] * w1[k] - L * w1[i] * Pp[j] * w0[k]
                     )
-    return Phi, om2, domega, D, G, R, S, T
+    return domega, D, G, R, S, T
+
+
+@dataclass(frozen=True, eq=False)
+class _Path:
+    """What the slow flow's coefficients on a grid ``t`` take from the path and the tuning.
+
+    Everything but the velocity gains ``K_dp``, ``K_dq`` (constant: they enter only ``D``): the
+    cart state, the scheduled springs and the modes, so a sweep over the velocity gains computes
+    them once (:func:`_path_memo`). ``extra`` holds what :func:`solve` derives from them alone.
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    sd: np.ndarray
+    sdd: np.ndarray
+    wp2: np.ndarray
+    wq2: np.ndarray
+    dkp: np.ndarray
+    dkq: np.ndarray
+    tab3: np.ndarray
+    phi: np.ndarray
+    om2: np.ndarray
+    omega: np.ndarray
+    tip: np.ndarray
+    extra: dict[Any, Any] = field(default_factory=dict, repr=False)
+
+
+def _path(system: System, motion: Motion, ctl: Any, t: np.ndarray, t_end: float) -> _Path:
+    """Build the :class:`_Path` of ``t`` (checks the gains and the motion)."""
+    _check_cantilever(system)
+    n = system.n_modes
+    s, sd, sdd = motion(t)
+    g = _gain_table(system, motion, ctl, t, t_end)
+    kp, kq = g[0, :, G_KP], g[0, :, G_KQ]
+    dkp, dkq = g[1, :, G_KP], g[1, :, G_KQ]
+    wp2 = system.omega_p**2 - kp
+    wq2 = system.omega_q**2 - kq
+    if np.any(wp2 <= 0) or np.any(wq2 <= 0):
+        raise ValueError("controller: the effective spring stiffness omega^2 - K must stay > 0")
+    if not (np.all(np.isfinite(s)) and s.min() >= 0.0 and s.max() <= 1.0):
+        raise ValueError("motion: the cart position s(t) must stay in [0, 1] (units of l)")
+    b = _basis(n)
+    tab3 = mode_table(b.k, np.ascontiguousarray(s, dtype=float))  # (3, t, n): phi, phi', phi''
+    stiff = system.stiffness_scale * b.stiffness()
+    wp2 = np.ascontiguousarray(wp2)
+    wq2 = np.ascontiguousarray(wq2)
+    Phi, om2 = _modes(
+        wp2,
+        np.ascontiguousarray(wq2),
+        tab3,
+        np.ascontiguousarray(stiff, dtype=float),
+        float(system.m),
+    )
+    return _Path(
+        t=t,
+        s=s,
+        sd=np.ascontiguousarray(sd, dtype=float),
+        sdd=np.ascontiguousarray(sdd, dtype=float),
+        wp2=wp2,
+        wq2=wq2,
+        dkp=np.ascontiguousarray(dkp),
+        dkq=np.ascontiguousarray(dkq),
+        tab3=tab3,
+        phi=Phi,
+        om2=om2,
+        omega=np.sqrt(om2),
+        tip=np.asarray(b.eval(1.0, 0), dtype=float),
+    )
+
+
+def _path_memo(
+    system: System, motion: Motion, ctl: Any, t_end: float, coef_dt: float
+) -> tuple[list[tuple[float, float]], np.ndarray, np.ndarray, _Path]:
+    """Return the pieces of the motion, the coefficient grid and its :class:`_Path` (memo).
+
+    Memoised per controller tuning, path and ``coef_dt`` (as :func:`_schedule`): the velocity
+    gains are not part of the key, they enter afterwards (:func:`_coefficients_on`).
+    """
+    key = _tuning_key(system, motion, ctl, t_end)
+    hit = None if key is None else _PATHS.get((*key, float(coef_dt)))
+    if hit is None:
+        segs = _segments(motion, t_end)
+        tc, seg_c, _, _ = _grid(segs, coef_dt, 1, 3)
+        hit = (segs, tc, seg_c, _path(system, motion, ctl, tc, t_end))
+        if key is not None:
+            if len(_PATHS) >= _PATHS_MAX:
+                _PATHS.pop(next(iter(_PATHS)))
+            _PATHS[(*key, float(coef_dt))] = hit
+    return hit
+
+
+def _coefficients_on(path: _Path, system: System, ctl: Any) -> ModalCoefficients:
+    """Return the :class:`ModalCoefficients` of a :class:`_Path`, velocity gains of ``ctl``."""
+    nt = path.t.size
+    L = 1.0 if system.formulation == "lagrangian" else 0.0
+    domega, D, G, R, S, T = _coefficients(
+        path.phi,
+        path.om2,
+        path.sd,
+        path.sdd,
+        np.full(nt, float(ctl.kdp)),
+        np.full(nt, float(ctl.kdq)),
+        path.dkp,
+        path.dkq,
+        path.tab3,
+        float(system.m),
+        float(L),
+    )
+    tensors = {"P": np.zeros_like(T), "R": R, "S": S, "T": T, "D": D, "G": G}
+    return ModalCoefficients(
+        t=path.t,
+        s=path.s,
+        sdot=path.sd,
+        sddot=path.sdd,
+        omega=path.omega,
+        domega=domega,
+        phi=path.phi,
+        tensors=tensors,
+        p_static=-path.sdd / path.wp2,
+        tip=path.tip,
+    )
 
 
 def modal_coefficients(
@@ -896,70 +1037,32 @@ def modal_coefficients(
     -------
     ModalCoefficients
     """
-    _check_cantilever(system)
     t = np.ascontiguousarray(t, dtype=float)
-    n = system.n_modes
-    m = system.m
-    L = 1.0 if system.formulation == "lagrangian" else 0.0
-    s, sd, sdd = motion(t)
-    g = _gain_table(system, motion, controller, t, float(t_end if t_end is not None else t[-1]))
-    kp, kq, kdp, kdq = (g[0, :, c] for c in (G_KP, G_KQ, G_KDP, G_KDQ))
-    dkp, dkq = g[1, :, G_KP], g[1, :, G_KQ]
-    wp2 = system.omega_p**2 - kp
-    wq2 = system.omega_q**2 - kq
-    if np.any(wp2 <= 0) or np.any(wq2 <= 0):
-        raise ValueError("controller: the effective spring stiffness omega^2 - K must stay > 0")
-    if not (np.all(np.isfinite(s)) and s.min() >= 0.0 and s.max() <= 1.0):
-        raise ValueError("motion: the cart position s(t) must stay in [0, 1] (units of l)")
-    b = _basis(n)
-    tab3 = mode_table(b.k, np.ascontiguousarray(s, dtype=float))  # (3, t, n): phi, phi', phi''
-    stiff = system.stiffness_scale * b.stiffness()
-    Phi, om2, domega, D, G, R, S, T = _assemble(
-        np.ascontiguousarray(sd, dtype=float),
-        np.ascontiguousarray(sdd, dtype=float),
-        np.ascontiguousarray(wp2),
-        np.ascontiguousarray(wq2),
-        np.ascontiguousarray(kdp),
-        np.ascontiguousarray(kdq),
-        np.ascontiguousarray(dkp),
-        np.ascontiguousarray(dkq),
-        tab3,
-        np.ascontiguousarray(stiff, dtype=float),
-        float(m),
-        float(L),
-    )
-    omega = np.sqrt(om2)
-    tensors = {"P": np.zeros_like(T), "R": R, "S": S, "T": T, "D": D, "G": G}
-    tip = b.eval(1.0, 0)
-    return ModalCoefficients(
-        t=t,
-        s=s,
-        sdot=sd,
-        sddot=sdd,
-        omega=omega,
-        domega=domega,
-        phi=Phi,
-        tensors=tensors,
-        p_static=-sdd / wp2,
-        tip=np.asarray(tip, dtype=float),
-    )
+    ctl = controller if controller is not None else ConstantGains()
+    path = _path(system, motion, ctl, t, float(t_end if t_end is not None else t[-1]))
+    return _coefficients_on(path, system, ctl)
 
 
 # ======================================================= 3. integration along a traverse
-@njit(cache=True)
-def _sf_rhs(A, th, gam, eq, f1, f2, ph, dA, E, new_theta=True):
+# The RK4 of the slow flow is compiled without reference counting (``model.NO_REFCOUNT``, as
+# ``integrate.rk_run``): it allocates nothing, and its wrapper owns every array it touches. With
+# reference counting every row view ``gam[gi]`` passed to the right-hand side cost an atomic
+# increment and decrement (``docs/slowflow.md``, "Cost").
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def _sf_rhs(A, th, gam, gi, eq, f1, f2, ph, dA, E, new_theta):
     nr = eq.size
     nx = A.size
     npm = ph.shape[1]
     for k in range(nx):
         dA[k] = 0.0
     # E[j, d + 3] = e^{i d theta_j} for the phase-carrying modes, |d| <= 3
-    for j in range(npm if new_theta else 0):
-        e1 = math.cos(th[j]) + 1j * math.sin(th[j])
-        E[j, 3] = 1.0
-        for d in range(1, 4):
-            E[j, 3 + d] = E[j, 2 + d] * e1
-            E[j, 3 - d] = np.conj(E[j, 3 + d])
+    if new_theta:
+        for j in range(npm):
+            e1 = math.cos(th[j]) + 1j * math.sin(th[j])
+            E[j, 3] = 1.0
+            for d in range(1, 4):
+                E[j, 3 + d] = E[j, 2 + d] * e1
+                E[j, 3 - d] = np.conj(E[j, 3 + d])
     for r in range(nr):
         x = A[f1[r, 0]]
         if f1[r, 1]:
@@ -973,16 +1076,79 @@ def _sf_rhs(A, th, gam, eq, f1, f2, ph, dA, E, new_theta=True):
             d = ph[r, j]
             if d != 0:
                 x = x * E[j, d + 3]
-        dA[eq[r]] += gam[r] * x
+        dA[eq[r]] += gam[gi, r] * x
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def _sf_steps(
+    A,
+    gam,
+    om,
+    eq,
+    f1,
+    f2,
+    ph,
+    seg_first,
+    seg_steps,
+    seg_h,
+    seg_t0,
+    kick,
+    tout,
+    Aout,
+    thout,
+    th,
+    k1,
+    k2,
+    k3,
+    k4,
+    At,
+    tt,
+    E,
+):
+    """Classical RK4 over the segments into ``tout``, ``Aout``, ``thout`` (no allocation)."""
+    nx = A.size
+    nseg = seg_steps.size
+    o = 0
+    for j in range(nseg):
+        h = seg_h[j]
+        g = seg_first[j]
+        if j > 0 and kick[j] != 0.0:  # jump of the quasi-static p offset: p is continuous
+            A[0] += kick[j] * (math.cos(th[0]) - 1j * math.sin(th[0]))
+        for n in range(seg_steps[j] + 1):
+            tout[o] = seg_t0[j] + n * h
+            for i in range(nx):
+                Aout[o, i] = A[i]
+                thout[o, i] = th[i]
+            o += 1
+            if n == seg_steps[j]:
+                break
+            gi = g + 2 * n
+            _sf_rhs(A, th, gam, gi, eq, f1, f2, ph, k1, E, True)
+            for i in range(nx):
+                At[i] = A[i] + 0.5 * h * k1[i]
+                tt[i] = th[i] + 0.5 * h * om[gi, i]
+            _sf_rhs(At, tt, gam, gi + 1, eq, f1, f2, ph, k2, E, True)
+            for i in range(nx):
+                At[i] = A[i] + 0.5 * h * k2[i]
+            _sf_rhs(At, tt, gam, gi + 1, eq, f1, f2, ph, k3, E, False)
+            for i in range(nx):
+                At[i] = A[i] + h * k3[i]
+                tt[i] = th[i] + h * om[gi + 2, i]
+            _sf_rhs(At, tt, gam, gi + 2, eq, f1, f2, ph, k4, E, True)
+            for i in range(nx):
+                A[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+                th[i] += h / 6.0 * (om[gi, i] + 4.0 * om[gi + 1, i] + om[gi + 2, i])
 
 
 @njit(cache=True)
 def _sf_run(A0, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, kick):
-    """Classical RK4 over the segments; coefficients at the nodes and midpoints of every step."""
+    """Classical RK4 over the segments; coefficients at the nodes and midpoints of every step.
+
+    Allocates the outputs and the work arrays; :func:`_sf_steps` (no reference counting) steps.
+    """
     nx = A0.size
-    nseg = seg_steps.size
     nn = 0
-    for j in range(nseg):
+    for j in range(seg_steps.size):
         nn += seg_steps[j] + 1
     tout = np.empty(nn)
     Aout = np.empty((nn, nx), dtype=np.complex128)
@@ -996,35 +1162,10 @@ def _sf_run(A0, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, ki
     At = np.empty(nx, dtype=np.complex128)
     tt = np.empty(nx)
     E = np.empty((ph.shape[1], 7), dtype=np.complex128)
-    o = 0
-    for j in range(nseg):
-        h = seg_h[j]
-        g = seg_first[j]
-        if j > 0 and kick[j] != 0.0:  # jump of the quasi-static p offset: p is continuous
-            A[0] += kick[j] * (math.cos(th[0]) - 1j * math.sin(th[0]))
-        for n in range(seg_steps[j] + 1):
-            tout[o] = seg_t0[j] + n * h
-            Aout[o] = A
-            thout[o] = th
-            o += 1
-            if n == seg_steps[j]:
-                break
-            gi = g + 2 * n
-            _sf_rhs(A, th, gam[gi], eq, f1, f2, ph, k1, E)
-            for i in range(nx):
-                At[i] = A[i] + 0.5 * h * k1[i]
-                tt[i] = th[i] + 0.5 * h * om[gi, i]
-            _sf_rhs(At, tt, gam[gi + 1], eq, f1, f2, ph, k2, E)
-            for i in range(nx):
-                At[i] = A[i] + 0.5 * h * k2[i]
-            _sf_rhs(At, tt, gam[gi + 1], eq, f1, f2, ph, k3, E, False)
-            for i in range(nx):
-                At[i] = A[i] + h * k3[i]
-                tt[i] = th[i] + h * om[gi + 2, i]
-            _sf_rhs(At, tt, gam[gi + 2], eq, f1, f2, ph, k4, E)
-            for i in range(nx):
-                A[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-                th[i] += h / 6.0 * (om[gi, i] + 4.0 * om[gi + 1, i] + om[gi + 2, i])
+    _sf_steps(
+        A, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, kick,
+        tout, Aout, thout, th, k1, k2, k3, k4, At, tt, E,
+    )  # fmt: skip
     return tout, Aout, thout
 
 
@@ -1288,13 +1429,15 @@ def solve(
     coef_dt = check_real("coef_dt", coef_dt, lo=1e-3, hi=1e4)
     sample_dt = check_real("sample_dt", sample_dt, lo=1e-4, hi=t_end)
     window = check_real("window", window, lo=0.0, lo_open=True)
-    segs = _segments(motion, t_end)
-    tc, seg_c, _, _ = _grid(segs, coef_dt, 1, 3)
-    co = modal_coefficients(system, motion, tc, controller, t_end)
+    ctl = controller if controller is not None else ConstantGains()
+    segs, tc, seg_c, path = _path_memo(system, motion, ctl, t_end, coef_dt)
+    co = _coefficients_on(path, system, ctl)
     tab = _compiled_table()
-    rate_all = co.omega[:, :_N_RES] @ tab.phase.T  # (t, rows): d . Omega
-    wgt = _taper(rate_all, band)
-    cand = np.flatnonzero(np.any(wgt > 0, axis=0))
+    if band not in path.extra:  # the phase rates and the band's weights: the modes' alone
+        rate_all = co.omega[:, :_N_RES] @ tab.phase.T  # (t, rows): d . Omega
+        wgt = _taper(rate_all, band)
+        path.extra[band] = (rate_all, wgt, np.flatnonzero(np.any(wgt > 0, axis=0)))
+    rate_all, wgt, cand = path.extra[band]
     gam_c = _gammas(co, cand) * wgt[:, cand]
     nx = system.n_modes + 2
     # spectators (beam-like modes above the pair): linear rows, as the table's diagonal rows
