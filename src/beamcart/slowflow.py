@@ -654,7 +654,16 @@ def clear_cache() -> None:
 def _tuning_key(system: System, motion: Motion, ctl: Any, t_end: float) -> tuple[Any, ...] | None:
     """Return what the schedule of ``(K_p, K_q)`` depends on (None: unhashable controller)."""
     known = isinstance(ctl, ConstantGains) or type(ctl).__name__ == "InternalResonanceController"
-    tmpl = dataclasses.replace(ctl, kdp=0.0, kdq=0.0) if known else ctl
+    # the fields but the velocity gains (not dataclasses.replace: no validation per call)
+    tmpl = (
+        tuple(
+            (f.name, getattr(ctl, f.name))
+            for f in dataclasses.fields(ctl)
+            if f.name not in ("kdp", "kdq")
+        )
+        if known
+        else ctl
+    )
     key = (
         type(ctl).__module__,
         type(ctl).__qualname__,
@@ -1281,20 +1290,32 @@ def _from_state(u: np.ndarray, ud: np.ndarray, lam: np.ndarray) -> np.ndarray:
     return (lb * u - ud) / (lb - lam)
 
 
-def _initial_amplitudes(
-    co: ModalCoefficients, initial: Initial, system: System, kappa0: np.ndarray | None = None
-) -> np.ndarray:
-    """``A_k(0)`` from ``u = Phi^T M_0 (x - x_s)``, ``u' = Phi^T M_0 x'`` (:func:`_from_state`)."""
+def _mass_at_start(co: ModalCoefficients, system: System) -> np.ndarray:
+    """Return the mass matrix ``M_0`` at rest at the cart position ``s(t_0)`` (eq. 3.1)."""
     n = system.n_modes
-    y0 = initial.state(system, tip_value=float(co.tip[0]))
-    x0 = y0[: n + 2].copy()
-    x0[0] -= co.p_static[0]
     m = system.m
     phi0 = _basis(n).eval(float(co.s[0]), 0)
     M0 = np.zeros((n + 2, n + 2))
     M0[0, 0] = M0[1, 1] = m
     M0[1, 2:] = M0[2:, 1] = m * phi0
     M0[2:, 2:] = np.eye(n) + m * np.outer(phi0, phi0)
+    return M0
+
+
+def _initial_amplitudes(
+    co: ModalCoefficients,
+    initial: Initial,
+    system: System,
+    kappa0: np.ndarray | None = None,
+    M0: np.ndarray | None = None,
+) -> np.ndarray:
+    """``A_k(0)`` from ``u = Phi^T M_0 (x - x_s)``, ``u' = Phi^T M_0 x'`` (:func:`_from_state`)."""
+    n = system.n_modes
+    y0 = initial.state(system, tip_value=float(co.tip[0]))
+    x0 = y0[: n + 2].copy()
+    x0[0] -= co.p_static[0]
+    if M0 is None:
+        M0 = _mass_at_start(co, system)
     u0 = co.phi[0].T @ M0 @ x0
     ud0 = co.phi[0].T @ M0 @ y0[n + 2 :]
     lam = 1j * co.omega[0] + (0.0 if kappa0 is None else kappa0)
@@ -1458,7 +1479,9 @@ def solve(
     big = np.max(np.abs(gam_c), axis=0)
     keep = big > 1e-12 * max(1.0, float(np.max(big, initial=0.0)))
     rows, gam_c = cand[keep], gam_c[:, keep]
-    A0 = _initial_amplitudes(co, initial, system, kappa[0])
+    if "M0" not in path.extra:
+        path.extra["M0"] = _mass_at_start(co, system)
+    A0 = _initial_amplitudes(co, initial, system, kappa[0], path.extra["M0"])
     if step is None:
         lin = tab.f2[rows, 0] < 0
         ph_rate = np.abs(rate_all[:, rows]) * (wgt[:, rows] > 0)
