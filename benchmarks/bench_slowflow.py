@@ -11,10 +11,17 @@ controller's tuning targets cached -- ``beamcart.control`` caches them for both)
   every call);
 * ``slow``: ``beamcart.slowflow.solve`` -- modes and coefficients along the path, the
   modulation equations integrated over the whole traverse (amplitudes and phases); it memoises
-  the gain schedule per controller tuning and path (a sweep over K_dp, K_dq reuses it);
+  the gain schedule and the modes on the coefficient grid per controller tuning and path,
+  since the velocity gains enter only afterwards (a sweep over K_dp, K_dq reuses them; the
+  coefficients, the step and the RK4 are computed on every call);
 * ``slow_cold_schedule``: the same with that memo cleared before each call (the schedule
-  rebuilt from the cached targets, as the full model does);
+  rebuilt from the cached targets, as the full model does, and the modes recomputed);
 * ``slow_env``: ``solve`` plus rebuilding tip, p and q and their three envelopes.
+
+``--breakdown`` also prints what bounds the default RK4 step (the terms of the rate in
+``slowflow.solve``: the largest kept phase rate, the largest linear rate, the coupling at the
+initial amplitude), the number of RK4 steps and the best-of-``--repeat`` time of the RK4 kernel
+(``slowflow._sf_run``) alone, with the arguments ``solve`` gave it.
 
 Exit status 0 when ``full / slow >= 100`` for every case.
 """
@@ -23,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -68,12 +76,56 @@ def measure(name: str, repeat: int) -> dict[str, float]:
     return best
 
 
+def breakdown(name: str, repeat: int) -> dict[str, float]:
+    """The default step's rate terms, the RK4 steps and the RK4 kernel's best time (s)."""
+    import math
+
+    import numpy as np
+
+    cfg = load_config(ROOT / "examples" / f"{name}.toml")
+    a = (cfg.plant_system, cfg.motion, cfg.initial, cfg.bound_controller, cfg.t_end)
+    calls: list[tuple] = []
+    run = sf._sf_run
+
+    def spy(*args):  # the RK4 kernel's arguments, as solve passes them
+        calls.append(args)
+        return run(*args)
+
+    sf._sf_run = spy
+    try:
+        r = sf.solve(*a)
+    finally:
+        sf._sf_run = run
+    co, tab = r.coef, sf._compiled_table()
+    rate_all = co.omega[:, :3] @ tab.phase.T
+    wgt = sf._taper(rate_all, 0.25)
+    gam = sf._gammas(co, r.rows) * wgt[:, r.rows]
+    lin = tab.f2[r.rows, 0] < 0
+    om = co.omega[:, :3]
+    amax = 2.0 * float(np.max(np.abs(r.A[0, :3]))) * math.sqrt(float(om.max() / om.min()))
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        run(*calls[0])
+        best = min(best, time.perf_counter() - t0)
+    return {
+        "step": r.step,
+        "rk4_steps": float(r.t.size - np.unique(r.segment).size),
+        "phase_rate": float(np.max(np.abs(rate_all[:, r.rows]) * (wgt[:, r.rows] > 0))),
+        "linear_rate": float(np.max(np.abs(gam[:, lin]))),
+        "coupling_rate": amax * float(np.max(np.abs(gam[:, ~lin]))),
+        "rk4_s": best,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--repeat", type=int, default=21)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--breakdown", action="store_true")
     args = ap.parse_args(argv)
     out: dict = {"machine": platform.processor() or platform.machine(), "cases": {}}
+    out["load_start"] = os.getloadavg()[0]
     for name in ("set1", "set2"):
         b = measure(name, args.repeat)
         out["cases"][name] = {
@@ -82,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
             "ratio_cold_schedule": b["full"] / b["slow_cold_schedule"],
             "ratio_with_envelopes": b["full"] / b["slow_env"],
         }
+        if args.breakdown:
+            out["cases"][name]["breakdown"] = breakdown(name, args.repeat)
+    out["load_end"] = os.getloadavg()[0]
     if args.json:
         print(json.dumps(out, indent=1))
     else:
@@ -93,6 +148,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"{1e3 * c['slow_env_s']:.2f} ms, {c['ratio_with_envelopes']:.0f} x), "
                 f"goal {GOAL:.0f} x"
             )
+            if "breakdown" in c:
+                d = c["breakdown"]
+                print(
+                    f"  step {d['step']:.3f} = 0.6 / ({d['phase_rate']:.3f} phase + "
+                    f"{d['linear_rate']:.3f} linear + {d['coupling_rate']:.3f} coupling), "
+                    f"{d['rk4_steps']:.0f} RK4 steps, RK4 kernel {1e3 * d['rk4_s']:.2f} ms"
+                )
+        print(
+            f"load average (1 min) {out['load_start']:.2f} at start, {out['load_end']:.2f} at end"
+        )
     return 0 if all(c["ratio"] >= GOAL for c in out["cases"].values()) else 1
 
 

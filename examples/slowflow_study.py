@@ -181,7 +181,7 @@ def run_design() -> dict[str, Any]:
     }
 
 
-def run_timing(repeat: int = 21) -> dict[str, Any]:
+def run_timing(repeat: int = 41) -> dict[str, Any]:
     """Wall time of one traverse, slow flow against full model: ``benchmarks/bench_slowflow.py``.
 
     Its ``measure`` (the definition of what is timed is in its docstring): Set 1 and Set 2 as
@@ -195,7 +195,9 @@ def run_timing(repeat: int = 21) -> dict[str, Any]:
     assert spec is not None and spec.loader is not None
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    out: dict[str, Any] = {"repeat": repeat}
+    import os
+
+    out: dict[str, Any] = {"repeat": repeat, "load_start": os.getloadavg()[0]}
     for name in ("set1", "set2"):
         b = bench.measure(name, repeat)
         out[name] = {
@@ -207,6 +209,7 @@ def run_timing(repeat: int = 21) -> dict[str, Any]:
             "ratio_cold": b["full"] / b["slow_cold_schedule"],
             "ratio_env": b["full"] / b["slow_env"],
         }
+    out["load_end"] = os.getloadavg()[0]
     return out
 
 
@@ -497,7 +500,13 @@ def block_timing(r: dict[str, Any]) -> str:
             f"{1e3 * x['slow_env']:.2f} | {x['ratio_env']:.0f} x |"
         )
     rows.append("")
-    rows.append(f"Best of {t['repeat']} consecutive calls each, warm, one process.")
+    load = ""
+    if "load_start" in t:
+        load = (
+            f" Load average (1 min) {t['load_start']:.1f} at the start and {t['load_end']:.1f} "
+            "at the end on the 2 cores (other sessions' jobs)."
+        )
+    rows.append(f"Best of {t['repeat']} consecutive calls each, warm, one process.{load}")
     return "\n".join(rows)
 
 

@@ -65,13 +65,18 @@ def test_the_stored_study_supports_the_claims_of_the_page():
     peak_err = {k: abs(x["peak_p_slow"] / x["peak_p_full"] - 1) for k, x in rest.items()}
     assert peak_err[1e-3] < 0.05 and peak_err[1e-3] < peak_err[1e-2] < peak_err[0.1]
     assert peak_err[0.1] > 0.3  # where first order fails (the page says so)
-    # cost of one traverse (warm, same process, best of 7): the 100 x is met for Set 1;
+    # cost of one traverse (warm, same process, best of 41): the 100 x is met for Set 1;
     # Set 2 (damped: a smaller default step, a faster full model) stays short, as the page says
     t = r["timing"]
     assert t["set1"]["ratio"] >= 100
     assert t["set2"]["ratio"] > 30
-    for name in ("set1", "set2"):  # rebuilding the three envelopes costs less than the solve
-        assert t[name]["slow_env"] < 3 * t[name]["slow"]
+    for name in ("set1", "set2"):
+        # the memo makes a warm solve cheaper than rebuilding the modes and the schedule
+        assert t[name]["slow"] < t[name]["slow_cold"]
+        # the compiled rebuild of the three envelopes (8001 samples) keeps the slow flow with
+        # envelopes >= 10 x cheaper than the full model (the NumPy rebuild took ~35 ms);
+        # since the solve got faster it costs more than the solve itself (the page says so)
+        assert t[name]["ratio_env"] > 10
     d = r["design"]
     assert d["two_stage"]["fun"] <= d["full"]["fun"] * (1 + 1e-4)
     assert d["two_stage"]["nfev"] < d["full"]["nfev"]
