@@ -39,8 +39,9 @@ terms, the jump and initial conditions with each mode's own linear rate: first o
 damping too); ``docs/slowflow.md`` measures what that and a wider ``band`` remove.
 
 Speed: the modes and coefficients on the coefficient grid, the table's coefficients, the RK4
-and the rebuild of the signals are compiled (numba); the gain schedule is memoised per
-controller tuning and path (:func:`clear_cache`).
+and the rebuild of the signals are compiled (numba; the RK4 steps without reference counting);
+the gain schedule and the modes on the coefficient grid are memoised per controller tuning and
+path (:func:`clear_cache`), the velocity gains entering afterwards.
 """
 
 from __future__ import annotations
