@@ -367,3 +367,45 @@ class _Relabel:
 
     def stiffness(self):
         return self.b.stiffness()
+
+
+@pytest.mark.parametrize(
+    "kind", ["lagrangian", "thesis", "large_amplitude", "rigid_mass", "force", "tabulated"]
+)
+def test_diagnostics_equal_the_per_sample_routines(kind):
+    """``Kernel.diagnostics`` (one compiled pass without reference counts over all samples)
+    gives, bit for bit, what the per-sample routines give: ``energy_parts_into``,
+    ``power_parts``, ``frame`` (cart, gains, modes at s) and the tip and under-cart deflections
+    summed in the same order, for every formulation, load and both branches of the basis.
+    """
+    from beamcart.model import DIAG_COLUMNS, energy_parts_into, frame, power_parts
+
+    rng = np.random.default_rng(1414)
+    n = 4
+    form = kind if kind in ("lagrangian", "thesis", "large_amplitude") else "lagrangian"
+    load = kind if kind in ("rigid_mass", "force") else "spring_mass"
+    sysm = System(
+        m=0.6, omega_p=7.0, omega_q=5.0, p_e=0.01, q_e=-0.02, n_modes=n, formulation=form,
+        load=load, gravity=0.4,
+    )  # fmt: skip
+    motion = moving_profile()
+    g = ConstantGains(kp=0.1, kq=-0.2, kdp=0.3, kdq=0.7)
+    basis = _Relabel(cantilever(n)) if kind == "tabulated" else None
+    kern = make_kernel(sysm, motion, g.schedule(sysm, motion, 20.0), g.kdp, g.kdq, basis=basis)
+    ts = np.sort(rng.uniform(0.0, 20.0, size=25))
+    ys = rng.normal(scale=0.02, size=(ts.size, 2 * (n + 2)))
+    diag = kern.diagnostics(ts, ys)
+    assert diag.shape == (ts.size, len(DIAG_COLUMNS))
+    d, w = kern.data, kern.work
+    e, pw = np.empty(4), np.empty(2)
+    for a in range(ts.size):
+        y = ys[a]
+        energy_parts_into(ts[a], y, d, w, e)
+        power_parts(ts[a], y, d, w, pw)
+        frame(ts[a], y, d, w)
+        vtip = vcart = 0.0
+        for i in range(n):
+            vtip += d.tip[i] * y[2 + i]
+            vcart += w.ph[0, i] * y[2 + i]
+        want = [*e, *pw, w.ev[0, 0], w.ev[1, 0], vtip, vcart, *w.gv[0, :4]]
+        np.testing.assert_array_equal(diag[a], np.array(want), err_msg=f"{kind}, sample {a}")

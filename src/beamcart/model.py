@@ -763,7 +763,7 @@ def energy_parts_into(t, y, data, work, out) -> None:
     _energy_at_frame(y, data.par, data.stiff, work.ph, sd, th, vt, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _energy_at_frame(y, par, stiff, ph, sd, th, vt, out) -> None:
     """:func:`energy_parts_into` once :func:`frame` has run (its ``ph``, ``s'``, ``th``, ``vt``)."""
     n = stiff.size
@@ -828,7 +828,7 @@ def power_parts(t, y, data, work, out) -> None:
     _power_at_frame(y, data.par, data.stiff, work.ph, work.gv, sd, sdd, th, vt, a1, c2, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def contact_force_at_frame(y, par, stiff, ph, gv, sd, sdd, th, a1, c2) -> float:
     """Force the load presses on the beam with, towards negative v (units of E I / l^2).
 
@@ -863,7 +863,7 @@ def contact_force_at_frame(y, par, stiff, ph, gv, sd, sdd, th, a1, c2) -> float:
     return m * (w + h)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _power_at_frame(y, par, stiff, ph, gv, sd, sdd, th, vt, a1, c2, out) -> None:
     """:func:`power_parts` once :func:`frame` has run (its scalars, modes ``ph``, gains ``gv``)."""
     n = (y.size - 4) // 2
@@ -937,48 +937,63 @@ def _energy_power_exact(y, par, stiff, k, ph, gv, s, sd, sdd, th, vt, a1, c2, ou
 
 @njit(cache=True)
 def _diagnostics(ts, ys, data, work):
-    """Per sample, the columns :data:`DIAG_COLUMNS`."""
-    n = data.stiff.size
+    """Per sample, the columns :data:`DIAG_COLUMNS` (allocates them; :func:`_diagnostics_into`)."""
     out = np.empty((ts.size, N_DIAG))
     tmp = np.empty(4)
+    _diagnostics_into(
+        ts, ys, out, tmp, data.par, data.stiff, data.k, data.bb, data.bc, data.tip, data.mb,
+        data.mc, data.gb, data.gc, work.ph, work.ev, work.gv,
+    )  # fmt: skip
+    return out
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def _diagnostics_into(ts, ys, out, tmp, par, stiff, k, bb, bc, tip, mb, mc, gb, gc, ph, ev, gv):
+    """:func:`_diagnostics` on unpacked arrays, into ``out`` (scratch ``tmp``, ``(4,)``).
+
+    Compiled without reference counting (:data:`NO_REFCOUNT`), as the integration loop: it
+    allocates nothing (the caller owns every array), and the helpers it inlines would otherwise
+    count a reference per array argument and sample. The large-amplitude energy and power stay
+    a call (:func:`_energy_power_exact`, with reference counts: it allocates).
+    """
+    n = stiff.size
+    exact = par[P_EXACT] != 0.0
     for a in range(ts.size):
         y = ys[a]
-        sd, sdd, th, vt, a1, c2 = frame(ts[a], y, data, work)  # once for energy and power
-        exact = data.par[P_EXACT] != 0.0
+        sd, sdd, th, vt, a1, c2 = frame_arrays(
+            ts[a], y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv
+        )  # once for energy and power
         if exact:
             _energy_power_exact(
-                y, data.par, data.stiff, data.k, work.ph, work.gv, work.ev[0, 0], sd, sdd, th,
-                vt, a1, c2, tmp, 0,
+                y, par, stiff, k, ph, gv, ev[0, 0], sd, sdd, th, vt, a1, c2, tmp, 0
             )  # fmt: skip
         else:
-            _energy_at_frame(y, data.par, data.stiff, work.ph, sd, th, vt, tmp)
+            _energy_at_frame(y, par, stiff, ph, sd, th, vt, tmp)
         out[a, D_EB] = tmp[0]
         out[a, D_EP] = tmp[1]
         out[a, D_EQ] = tmp[2]
         out[a, D_EC] = tmp[3]
         if exact:
             _energy_power_exact(
-                y, data.par, data.stiff, data.k, work.ph, work.gv, work.ev[0, 0], sd, sdd, th,
-                vt, a1, c2, tmp, 1,
+                y, par, stiff, k, ph, gv, ev[0, 0], sd, sdd, th, vt, a1, c2, tmp, 1
             )  # fmt: skip
         else:
-            _power_at_frame(y, data.par, data.stiff, work.ph, work.gv, sd, sdd, th, vt, a1, c2, tmp)
+            _power_at_frame(y, par, stiff, ph, gv, sd, sdd, th, vt, a1, c2, tmp)
         out[a, D_PD] = tmp[0]
         out[a, D_PC] = tmp[1]
-        out[a, D_S] = work.ev[0, 0]
-        out[a, D_SD] = work.ev[1, 0]
+        out[a, D_S] = ev[0, 0]
+        out[a, D_SD] = ev[1, 0]
         vtip = 0.0
         vcart = 0.0
         for i in range(n):
-            vtip += data.tip[i] * y[2 + i]
-            vcart += work.ph[0, i] * y[2 + i]
+            vtip += tip[i] * y[2 + i]
+            vcart += ph[0, i] * y[2 + i]
         out[a, D_TIP] = vtip
         out[a, D_UNDER] = vcart
-        out[a, D_KP] = work.gv[0, G_KP]
-        out[a, D_KQ] = work.gv[0, G_KQ]
-        out[a, D_KDP] = work.gv[0, G_KDP]
-        out[a, D_KDQ] = work.gv[0, G_KDQ]
-    return out
+        out[a, D_KP] = gv[0, G_KP]
+        out[a, D_KQ] = gv[0, G_KQ]
+        out[a, D_KDP] = gv[0, G_KDP]
+        out[a, D_KDQ] = gv[0, G_KDQ]
 
 
 def gain_pieces(
