@@ -8,7 +8,8 @@ side alone in a tight compiled loop (compiled with the reference-count option of
 (``PYTHONPATH`` = its ``src``, its own numba cache), the two alternating ``--rounds`` times
 (old, new, old, new, ...), each worker timing ``--repeat`` runs after a warm-up run; the minimum
 CPU (process) time over all of a version's runs is reported, so load from other processes
-affects both alike.
+affects both alike. Each worker also times the diagnostics alone (``Kernel.diagnostics`` on the
+run's samples) and the two versions' diagnostic columns are compared with ``np.array_equal``.
 
 Why not both in one process: with two copies of the package imported side by side (the older
 one renamed), whichever is compiled or loaded second runs 1.6-2.8x slower (measured both ways
@@ -88,14 +89,22 @@ def worker(repeat: int, tip_file: str | None) -> dict:
         c0 = time.process_time()
         loop(reps, y, dy, kern.data, kern.work)
         rhs.append((time.process_time() - c0) / reps * 1e6)
+    # the diagnostics alone (energy, powers, tip, gains at the run's 40,001 samples)
+    diag = []
+    for _ in range(5):
+        c0 = time.process_time()
+        kern.diagnostics(r.t, r.y)
+        diag.append(time.process_time() - c0)
     if tip_file:
         np.save(tip_file, r.tip)
+        np.save(tip_file.replace(".npy", "_diag.npy"), r.diag)
     return dict(
         steps=r.stats.steps,
         rhs_evals=r.stats.rhs_evals,
         first_run_cpu_s=cold,
         run_cpu_s=cpus,
         rhs_us=min(rhs),
+        diag_cpu_s=min(diag),
     )
 
 
@@ -167,6 +176,7 @@ def main(argv=None) -> int:
             run_cpu_s_median=float(np.median([c for r in rs for c in r["run_cpu_s"]])),
             first_run_cpu_s=min(r["first_run_cpu_s"] for r in rs),
             rhs_us=min(r["rhs_us"] for r in rs),
+            diag_cpu_s=min(r["diag_cpu_s"] for r in rs),
         )
         out[k]["run_us_per_rhs"] = out[k]["run_cpu_s"] / out[k]["rhs_evals"] * 1e6
     o, n = out["old"], out["new"]
@@ -174,8 +184,14 @@ def main(argv=None) -> int:
     out["ratio_run_cpu_median"] = o["run_cpu_s_median"] / n["run_cpu_s_median"]
     out["ratio_rhs"] = o["rhs_us"] / n["rhs_us"]
     tip_o, tip_n = np.load(tips["old"]), np.load(tips["new"])
+    diags = [np.load(str(tips[k]).replace(".npy", "_diag.npy")) for k in ("old", "new")]
+    same_shape = diags[0].shape == diags[1].shape
+    out["diag_columns_identical"] = same_shape and all(
+        np.array_equal(diags[0][:, j], diags[1][:, j]) for j in range(diags[0].shape[1])
+    )
     for f in tips.values():
         f.unlink(missing_ok=True)
+        Path(str(f).replace(".npy", "_diag.npy")).unlink(missing_ok=True)
     if args.compile:
         for k, src in srcs.items():
             out[k]["cold_first_call_wall_s"] = compile_time(src)
@@ -192,6 +208,9 @@ def main(argv=None) -> int:
         print(f"{k:5s} {r['steps']:7d} {r['rhs_evals']:10d} {r['run_cpu_s']:10.4f} "
               f"{r['run_cpu_s_median']:8.4f} {r['run_us_per_rhs']:14.3f} "
               f"{r['rhs_us']:13.3f}")  # fmt: skip
+    print(f"diagnostics alone (CPU s, min): old {out['old']['diag_cpu_s']:.4f}, new "
+          f"{out['new']['diag_cpu_s']:.4f}; every column identical (np.array_equal): "
+          f"{out['diag_columns_identical']}")  # fmt: skip
     print(f"old / new: run {out['ratio_run_cpu']:.2f}x (medians {out['ratio_run_cpu_median']:.2f}x)"
           f", RHS alone {out['ratio_rhs']:.2f}x")  # fmt: skip
     if args.compile:
