@@ -142,3 +142,13 @@ def test_constant_speed_in_a_config():
     assert cfg.system.boundary == "pinned-pinned"
     assert cfg.to_dict()["initial"]["at"] == 0.5
     cfg.check()
+
+
+def test_outputs_is_public_and_drives_the_netcdf_points():
+    """``bc.Outputs`` (the ``[outputs]`` section as an object) is exported and gives the points
+    of ``Result.to_xarray``: the variables equal the result's own point signals."""
+    r = bc.simulate(bc.System(n_modes=2), bc.Stationary(0.5), bc.Initial(tip=0.01), t_end=1.0)
+    ds = r.to_xarray(outputs=bc.Outputs(x=(0.25, 0.5), quantities=("deflection", "moment")))
+    np.testing.assert_array_equal(ds["x"].values, [0.25, 0.5])
+    np.testing.assert_allclose(ds["deflection"].values[:, 1], r.deflection(0.5), rtol=1e-13)
+    np.testing.assert_allclose(ds["moment"].values[:, 0], r.moment(0.25), rtol=1e-13)

@@ -57,6 +57,7 @@ from .params import Initial as Initial
 from .params import Physical as Physical
 from .params import Scales as Scales
 from .params import System as System
+from .result import Outputs as Outputs
 from .result import Result as Result
 from .result import load as load
 from .simulate import HarmonicForce as HarmonicForce
@@ -77,6 +78,7 @@ __all__ = [
     "InternalResonanceController",
     "Measurement",
     "ModeBasis",
+    "Outputs",
     "Physical",
     "Result",
     "SampledController",
