@@ -233,3 +233,18 @@ def test_a_sigint_whose_keyboardinterrupt_is_lost_still_stops_the_run():
     assert not r.complete
     assert r.stats.message.startswith("interrupted by the user")
     assert 0.0 < r.t[-1] < 20000.0
+
+
+@pytest.mark.parametrize(
+    ("t_end", "dt", "size"), [(0.7, 0.1, 8), (0.3, 0.1, 4), (1.0, 0.25, 5), (0.65, 0.1, 8)]
+)
+def test_the_last_sample_is_t_end_whatever_the_rounding_of_t_end_over_sample_dt(t_end, dt, size):
+    """0.7 / 0.1 = 6.999...: the samples are 0, dt, ... and t_end itself, never one short.
+
+    (A tester found a complete run ending at 0.6: 7 x 0.1 = 0.70000000000000007 > t_end was
+    never reached, so the last sample was silently dropped.)
+    """
+    r = bc.simulate(bc.System(m=1.0), bc.Stationary(s=0.5), bc.Initial(tip=0.1), t_end=t_end,
+                    sample_dt=dt)  # fmt: skip
+    assert r.complete and r.t[-1] == t_end and r.t.size == size
+    assert np.all(np.diff(r.t)[:-1] == pytest.approx(dt, rel=1e-9)) and np.diff(r.t)[-1] > 0

@@ -104,7 +104,9 @@ REFUSE_FACTOR = 10.0
 def _sample_times(t_end: float, sample_dt: float) -> np.ndarray:
     n = math.floor(t_end / sample_dt + 1e-9)
     t = np.arange(n + 1) * sample_dt
-    if t_end - t[-1] > 1e-9 * sample_dt:
+    if t[-1] > t_end:  # n sample_dt rounded past t_end (0.7 / 0.1): the last sample is t_end
+        t[-1] = t_end
+    elif t_end - t[-1] > 1e-9 * sample_dt:
         t = np.append(t, t_end)
     return t
 
