@@ -29,15 +29,12 @@ import tempfile
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from bench_work_precision import Solvers, make_case  # noqa: E402
-
-from beamcart.model import rhs_arrays  # noqa: E402
+from bench_work_precision import Solvers, make_case, make_rhs_loop  # noqa: E402
 
 C_FLAGS = ["-O3", "-march=native", "-ffp-contract=off"]
 
@@ -47,22 +44,6 @@ VARIANTS = {
     "_nrt=False (rk_run now)": {"_nrt": False},
     '_nrt=False, error_model="numpy"': {"_nrt": False, "error_model": "numpy"},
 }
-
-
-def make_loop(options: dict):
-    @numba.njit(**options)
-    def rhs_loop(reps, y, dy, data, work):
-        """The RHS ``reps`` times, as the C program's loop calls it."""
-        par, stiff, k, bb, bc_, _tip, mb, mc, gb, gc_ = data
-        M, fw, ph, ev, gv = work
-        acc = 0.0
-        for i in range(reps):
-            rhs_arrays(0.37 + 1e-6 * i, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw,
-                       ph, ev, gv)  # fmt: skip
-            acc += dy[5]
-        return acc
-
-    return rhs_loop
 
 
 def numba_us(loop, kern, y, dy, reps: int) -> float:
@@ -119,7 +100,7 @@ def main(argv=None) -> int:
         src = HERE / "c_reference" / "beamcart_ref.c"
         subprocess.run([cc, *C_FLAGS, "-o", str(exe), str(src), "-lm"], check=True)
         solve = S.c_reference(exe, "DOP853", tmp, 1)
-        loops = {name: make_loop(opt) for name, opt in VARIANTS.items()}
+        loops = {name: make_rhs_loop(opt) for name, opt in VARIANTS.items()}
         dys = {}
         for name, loop in loops.items():  # compile (uncached: the IR can be inspected)
             dys[name] = np.empty_like(y0)

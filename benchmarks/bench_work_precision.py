@@ -316,14 +316,13 @@ def build_c(tmp: Path) -> Path | None:
     return exe
 
 
-def rhs_alone_us(kern, reps: int = 200_000) -> float:
-    """The compiled RHS in a tight compiled loop, as the integrator calls it (us per call)."""
+def make_rhs_loop(options: dict):
+    """A compiled loop calling the RHS ``reps`` times, as the C program's loop calls it, with
+    the njit ``options`` (``bench_rhs_vs_c.py`` compiles it several ways)."""
     import numba
 
-    from beamcart.integrate import rk_run
-
-    @numba.njit(_nrt=rk_run.targetoptions.get("_nrt", True))  # as rk_run compiles it
-    def loop(reps, y, dy, data, work):
+    @numba.njit(**options)
+    def rhs_loop(reps, y, dy, data, work):
         par, stiff, k, bb, bc_, _tip, mb, mc, gb, gc_ = data
         M, fw, ph, ev, gv = work
         acc = 0.0
@@ -333,6 +332,14 @@ def rhs_alone_us(kern, reps: int = 200_000) -> float:
             acc += dy[5]
         return acc
 
+    return rhs_loop
+
+
+def rhs_alone_us(kern, reps: int = 200_000) -> float:
+    """The compiled RHS in a tight compiled loop, as the integrator calls it (us per call)."""
+    from beamcart.integrate import rk_run
+
+    loop = make_rhs_loop({"_nrt": rk_run.targetoptions.get("_nrt", True)})  # as rk_run compiles it
     y = np.ascontiguousarray(kern.rhs(0.0, np.zeros(kern.n_state)) * 0.0)
     y[2] = 0.05
     dy = np.empty_like(y)

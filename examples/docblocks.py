@@ -4,14 +4,19 @@ A page holds blocks between ``<!-- generated:NAME -->`` and ``<!-- /generated:NA
 script renders each block's body and either rewrites it in the page (``--write``) or compares
 it with the page (``--check``, and the tests). Used by ``validation_tables.py``,
 ``design_set2.py``, ``classical_limits.py``, ``robustness_study.py``, ``slowflow_study.py``,
-``benchmarks.py`` and ``estimator_study.py``.
+``benchmarks.py``, ``estimator_study.py``, ``large_amplitude_study.py`` and
+``frame_speed_study.py`` (the last two through :func:`stored_study_main`).
 """
 
 from __future__ import annotations
 
+import argparse
 import itertools
+import json
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def marker(name: str) -> re.Pattern[str]:
@@ -41,6 +46,33 @@ def replace_block(doc: Path, name: str, body: str, text: str) -> str:
 def write_block(doc: Path, name: str, body: str) -> None:
     """Replace the body of block ``name`` of page ``doc`` with ``body``."""
     doc.write_text(replace_block(doc, name, body, doc.read_text(encoding="utf-8")), "utf-8")
+
+
+def stored_study_main(
+    argv: list[str] | None,
+    description: str,
+    *,
+    doc: Path,
+    block: str,
+    data: Path,
+    study: Callable[[], Any],
+    table: Callable[[Any], str],
+) -> None:
+    """Command line of a study whose data is stored as JSON and rendered into one block.
+
+    Without ``--write``: print ``table`` of the stored ``data``. With it: rerun ``study()``,
+    store its result in ``data`` and rewrite block ``block`` of page ``doc``, then print.
+    """
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--write", action="store_true", help="rerun, store JSON, rewrite the doc")
+    args = p.parse_args(argv)
+    if args.write:
+        result = study()
+        data.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+        write_block(doc, block, table(result))
+    else:
+        result = json.loads(data.read_text(encoding="utf-8"))
+    print(table(result))
 
 
 #: A number as the blocks print it (``12``, ``-0.5``, ``3.1e-08``, ``inf``), not part of a word.

@@ -25,9 +25,7 @@ settling_time`, window 10). Results go to ``docs/data/frame_speed_study.json``; 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
@@ -39,7 +37,7 @@ from beamcart.metrics import settling_time, vibration_energy, vibration_energy_p
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
-from docblocks import write_block  # noqa: E402
+from docblocks import stored_study_main  # noqa: E402
 
 DATA = ROOT / "docs" / "data" / "frame_speed_study.json"
 DOC = ROOT / "docs" / "validation.md"
@@ -162,16 +160,10 @@ def table(data: dict[str, dict[str, dict[str, dict[str, float | None]]]]) -> str
 
 def main(argv: list[str] | None = None) -> None:
     """Print the block from the stored data, or rerun and write data and doc (``--write``)."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--write", action="store_true", help="rerun, store JSON, rewrite the doc")
-    args = p.parse_args(argv)
-    if args.write:
-        data = study()
-        DATA.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-        write_block(DOC, "frame-speed", table(data))
-    else:
-        data = json.loads(DATA.read_text(encoding="utf-8"))
-    print(table(data))
+    stored_study_main(
+        argv, __doc__.splitlines()[0], doc=DOC, block="frame-speed", data=DATA, study=study,
+        table=table,
+    )  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -16,10 +16,8 @@ block of ``docs/validation.md``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import itertools
-import json
 import sys
 from pathlib import Path
 
@@ -30,7 +28,7 @@ from beamcart.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
-from docblocks import write_block  # noqa: E402
+from docblocks import stored_study_main  # noqa: E402
 
 DATA = ROOT / "docs" / "data" / "large_amplitude_study.json"
 DOC = ROOT / "docs" / "validation.md"
@@ -119,16 +117,10 @@ def table(data: dict[str, dict[str, dict[str, object]]]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     """Print the block from the stored data, or rerun and write data and doc (``--write``)."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--write", action="store_true", help="rerun, store JSON, rewrite the doc")
-    args = p.parse_args(argv)
-    if args.write:
-        data = study()
-        DATA.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
-        write_block(DOC, "large-amplitude", table(data))
-    else:
-        data = json.loads(DATA.read_text(encoding="utf-8"))
-    print(table(data))
+    stored_study_main(
+        argv, __doc__.splitlines()[0], doc=DOC, block="large-amplitude", data=DATA, study=study,
+        table=table,
+    )  # fmt: skip
 
 
 if __name__ == "__main__":
