@@ -414,7 +414,7 @@ def test_sigint_stops_a_design_within_a_second_and_writes_nothing(tmp_path, exec
     exit_latency = time.perf_counter() - t0
     assert proc.returncode == 1, lines
     assert lines[-1][1] == "beamcart: interrupted (nothing was written)"
-    assert not any("Traceback" in ln for _, ln in lines)
+    assert not any("Traceback" in ln for _, ln in lines), "\n".join(ln for _, ln in lines)
     # the answer within a second (workers get STOP_GRACE_S = 0.5 s, then are terminated); the
     # interpreter's exit after it takes ~1 s more on a loaded 2-core machine
     assert lines[-1][0] < 1.0, lines

@@ -10,8 +10,10 @@ sets a stop flag and raises ``KeyboardInterrupt``; repeats are ignored while it 
 workers start with SIGINT ignored (no traceback while they import), then install a handler that
 stops the batch in flight (never the worker's own loop); on Ctrl-C the caller sends each worker
 a SIGINT itself; a watchdog thread ends a worker whose parent died (``kill -9``
-runs no cleanup). A computation checks :func:`stop_requested` to tell an interrupted result
-(which must not be recorded) from a finished one.
+runs no cleanup). No handler raises inside llvmlite's cache callbacks or a finalizer, which
+would print the exception and lose it (:func:`deliver_interrupt`); the stop flag catches it
+there. A computation checks :func:`stop_requested` to tell an interrupted result (which must not
+be recorded) from a finished one.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ __all__ = [
     "EXECUTORS",
     "INTERRUPTED_MESSAGE",
     "check_workers",
+    "deliver_interrupt",
     "interruptible",
     "run_items",
     "stop_requested",
@@ -83,11 +86,52 @@ def check_workers(executor: str, workers: Any) -> int:
     return workers
 
 
+#: Python functions that C code calls back and whose exceptions it catches and prints
+#: ("Exception ignored on calling ctypes callback function", with a traceback): llvmlite's
+#: object-cache callbacks, run while numba stores or loads compiled code. A ``KeyboardInterrupt``
+#: raised in them, or in a finalizer (``__del__``), is printed and lost. Numba's compiler itself
+#: is ordinary Python and passes the exception on, so a cold compile still stops at once.
+_SWALLOWING_CALLBACKS = frozenset({"_raw_object_cache_notify", "_raw_object_cache_getbuffer"})
+
+
+def _swallows(frame: Any) -> bool:
+    """Whether ``frame`` or a caller of it is code that would swallow an exception."""
+    while frame is not None:
+        code = frame.f_code
+        in_llvmlite = f"{os.sep}llvmlite{os.sep}" in code.co_filename
+        if code.co_name == "__del__" or (code.co_name in _SWALLOWING_CALLBACKS and in_llvmlite):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def deliver_interrupt(frame: Any) -> None:
+    """Raise ``KeyboardInterrupt`` in a SIGINT handler, unless ``frame`` would swallow it.
+
+    Inside llvmlite's object-cache callbacks or a finalizer the exception would be printed as a
+    traceback and lost; there the handler only records the signal, and the computation's
+    next check raises (:func:`stop_requested` between items, ``simulate`` between its compiled
+    chunks, about every 0.1 s).
+
+    Parameters
+    ----------
+    frame : frame or None
+        The frame the signal interrupted (the handler's second argument).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Unless ``frame`` is in such code.
+    """
+    if not _swallows(frame):
+        raise KeyboardInterrupt
+
+
 def _main_sigint(signum: int, frame: Any) -> None:
     """SIGINT in the calling process: stop once; repeats are ignored while it stops."""
     if not _STOP.is_set():
         _STOP.set()
-        raise KeyboardInterrupt
+        deliver_interrupt(frame)
 
 
 def _worker_sigint(signum: int, frame: Any) -> None:
@@ -95,7 +139,7 @@ def _worker_sigint(signum: int, frame: Any) -> None:
     first = not _STOP.is_set()
     _STOP.set()
     if first and _IN_BATCH:
-        raise KeyboardInterrupt
+        deliver_interrupt(frame)
 
 
 def _init_worker() -> None:
