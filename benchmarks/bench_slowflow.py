@@ -18,10 +18,12 @@ controller's tuning targets cached -- ``beamcart.control`` caches them for both)
   rebuilt from the cached targets, as the full model does, and the modes recomputed);
 * ``slow_env``: ``solve`` plus rebuilding tip, p and q and their three envelopes.
 
-``--breakdown`` also prints what bounds the default RK4 step (the terms of the rate in
-``slowflow.solve``: the largest kept phase rate, the largest linear rate, the coupling at the
-initial amplitude), the number of RK4 steps and the best-of-``--repeat`` time of the RK4 kernel
-(``slowflow._sf_run``) alone, with the arguments ``solve`` gave it.
+``--breakdown`` also prints what bounds the default step (``SlowFlowResult.step_rates``: the
+largest kept phase rate, the largest linear rate left to the RK4 stages -- under the default
+Lawson integrator not the modes' own damping, which is integrated exactly -- and the coupling at
+the initial amplitude), the number of steps and the best-of-``--repeat`` time of the compiled
+kernel (``slowflow._sf_run``: Lawson RK4 with the coefficients interpolated inside) alone, with
+the arguments ``solve`` gave it.
 
 Exit status 0 when ``full / slow >= 100`` for every case.
 """
@@ -34,6 +36,7 @@ import os
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 import beamcart as bc
 from beamcart import slowflow as sf
@@ -76,10 +79,8 @@ def measure(name: str, repeat: int) -> dict[str, float]:
     return best
 
 
-def breakdown(name: str, repeat: int) -> dict[str, float]:
-    """The default step's rate terms, the RK4 steps and the RK4 kernel's best time (s)."""
-    import math
-
+def breakdown(name: str, repeat: int, integrator: str = "lawson") -> dict[str, Any]:
+    """The default step's rate terms, the steps and the kernel's best time (s)."""
     import numpy as np
 
     cfg = load_config(ROOT / "examples" / f"{name}.toml")
@@ -87,22 +88,15 @@ def breakdown(name: str, repeat: int) -> dict[str, float]:
     calls: list[tuple] = []
     run = sf._sf_run
 
-    def spy(*args):  # the RK4 kernel's arguments, as solve passes them
+    def spy(*args):  # the kernel's arguments, as solve passes them
         calls.append(args)
         return run(*args)
 
     sf._sf_run = spy
     try:
-        r = sf.solve(*a)
+        r = sf.solve(*a, integrator=integrator)
     finally:
         sf._sf_run = run
-    co, tab = r.coef, sf._compiled_table()
-    rate_all = co.omega[:, :3] @ tab.phase.T
-    wgt = sf._taper(rate_all, 0.25)
-    gam = sf._gammas(co, r.rows) * wgt[:, r.rows]
-    lin = tab.f2[r.rows, 0] < 0
-    om = co.omega[:, :3]
-    amax = 2.0 * float(np.max(np.abs(r.A[0, :3]))) * math.sqrt(float(om.max() / om.min()))
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -110,11 +104,10 @@ def breakdown(name: str, repeat: int) -> dict[str, float]:
         best = min(best, time.perf_counter() - t0)
     return {
         "step": r.step,
-        "rk4_steps": float(r.t.size - np.unique(r.segment).size),
-        "phase_rate": float(np.max(np.abs(rate_all[:, r.rows]) * (wgt[:, r.rows] > 0))),
-        "linear_rate": float(np.max(np.abs(gam[:, lin]))),
-        "coupling_rate": amax * float(np.max(np.abs(gam[:, ~lin]))),
-        "rk4_s": best,
+        "integrator": r.integrator,
+        "steps": float(r.t.size - np.unique(r.segment).size),
+        **{f"{k}_rate": v for k, v in r.step_rates.items()},
+        "kernel_s": best,
     }
 
 
@@ -153,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(
                     f"  step {d['step']:.3f} = 0.6 / ({d['phase_rate']:.3f} phase + "
                     f"{d['linear_rate']:.3f} linear + {d['coupling_rate']:.3f} coupling), "
-                    f"{d['rk4_steps']:.0f} RK4 steps, RK4 kernel {1e3 * d['rk4_s']:.2f} ms"
+                    f"{d['steps']:.0f} steps ({d['integrator']}), "
+                    f"kernel {1e3 * d['kernel_s']:.2f} ms"
                 )
         print(
             f"load average (1 min) {out['load_start']:.2f} at start, {out['load_end']:.2f} at end"

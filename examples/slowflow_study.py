@@ -200,7 +200,9 @@ def run_timing(repeat: int = 41) -> dict[str, Any]:
     out: dict[str, Any] = {"repeat": repeat, "load_start": os.getloadavg()[0]}
     for name in ("set1", "set2"):
         b = bench.measure(name, repeat)
+        steps = {i: bench.breakdown(name, repeat, i) for i in ("lawson", "rk4")}
         out[name] = {
+            "steps": steps,
             "slow": b["slow"],
             "slow_cold": b["slow_cold_schedule"],
             "slow_env": b["slow_env"],
@@ -213,9 +215,10 @@ def run_timing(repeat: int = 41) -> dict[str, Any]:
     return out
 
 
-# settings that remove the slow flow's numerical error (coefficient grid, step), and the
+# settings that remove the slow flow's numerical error (coefficient grid; a fixed step, the same at
+# every amplitude, so that its error cancels from the amplitude-dependent part), and the
 # corrected variant (first order in the damping: damped rates, wider band)
-TIGHT = {"coef_dt": 0.5, "accuracy": 0.1}
+TIGHT = {"coef_dt": 0.5, "step": 0.05}
 CORRECTED = {**TIGHT, "damped_rates": True, "band": 0.5}
 SCALING_TIPS = (1e-5, 1e-3, 3e-3, 1e-2)
 
@@ -485,6 +488,24 @@ def block_design(r: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+def block_steps(r: dict[str, Any]) -> str:
+    """What bounds the default step, and what the compiled kernel takes of a warm call."""
+    t = r["timing"]
+    rows = [
+        "| set | integrator | step | phase rate | linear rate | coupling rate | steps | "
+        "kernel (ms) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name in ("set1", "set2"):
+        for integ, d in t[name]["steps"].items():
+            rows.append(
+                f"| {name} | {integ} | {d['step']:.3f} | {d['phase_rate']:.3f} | "
+                f"{d['linear_rate']:.3f} | {d['coupling_rate']:.3f} | {d['steps']:.0f} | "
+                f"{1e3 * d['kernel_s']:.2f} |"
+            )
+    return "\n".join(rows)
+
+
 def block_timing(r: dict[str, Any]) -> str:
     t = r["timing"]
     rows = [
@@ -544,7 +565,7 @@ def block_scaling(r: dict[str, Any]) -> str:
     rows.append(
         "Growth of the amplitude-dependent part from tip 1e-3 to 1e-2 (log10 of the ratio; first "
         "order bounds the part by O(a), a slope of at least 1 where it stands above the "
-        "comparison's noise, which Set 2's tip and q parts, below 1e-5, do not), tight numerics: "
+        "comparison's noise), tight numerics: "
         + "; ".join(
             f"{name} " + ", ".join(f"{g} {_slope(r, name, 'tight', g):.2f}" for g in sf.SIGNALS)
             for name in ("set1", "set2")
@@ -585,6 +606,7 @@ BLOCKS = {
     "sf_moving": block_moving,
     "sf_design": block_design,
     "sf_timing": block_timing,
+    "sf_steps": block_steps,
     "sf_scaling": block_scaling,
 }
 

@@ -282,6 +282,48 @@ def test_step_halving_changes_the_slow_flow_little():
         assert np.max(np.abs(ea - eb)) / np.max(eb) < 2e-3, name
 
 
+def test_lawson_integrates_a_mode_s_own_damping_exactly_whatever_the_step():
+    # p alone (beam and q at rest, cart at rest): the quadratic rows need the pair's amplitudes,
+    # which stay exactly zero, so p obeys A' = kappa A, kappa = -K_dp / 2 (+ i x a real shift):
+    # Lawson's factor is exact at any step; classical RK4 at h |kappa| = 1 is not (its
+    # amplification factor is 1 - 1 + 1/2 - 1/6 + 1/24 = 0.375 against e^-1 = 0.368)
+    sysm = _rest_system()
+    kdp, p0, h = 1.0, 1e-3, 2.0
+    mu = kdp / 2
+    ini = bc.Initial(tip=0.0, p=p0, q=0.0)
+    ctl = bc.ConstantGains(kdp=kdp)
+    rel = {}
+    for integ in sf.INTEGRATORS:
+        r = sf.solve(sysm, bc.Stationary(s=0.9), ini, ctl, 20.0, step=h, integrator=integ)
+        assert np.all(r.A[:, 1:3] == 0.0)  # the pair is never excited
+        decay = np.abs(r.A[:, 0]) / abs(r.A[0, 0])
+        rel[integ] = float(np.max(np.abs(decay / np.exp(-mu * r.t) - 1.0)))
+    assert rel["lawson"] < 1e-13
+    assert rel["rk4"] > 0.1  # (0.375 / 0.368)^10 - 1 = 0.2 at t = 20
+
+
+def test_lawson_and_rk4_converge_to_one_slow_flow_and_lawson_takes_fewer_steps_on_set2():
+    cfg = load_config("examples/set2.toml")
+    args = (cfg.plant_system, cfg.motion, cfg.initial, cfg.bound_controller, cfg.t_end)
+    fine = [sf.solve(*args, step=0.02, integrator=i) for i in sf.INTEGRATORS]
+    for name in sf.SIGNALS:  # measured 9e-13 of the envelope's peak
+        a, b = (f.envelope(name) for f in fine)
+        assert np.max(np.abs(a - b)) < 1e-9 * np.max(b), name
+    # the default step: bounded by Set 2's damping (0.634 / tau) under rk4, not under lawson
+    law, rk4 = (sf.solve(*args, integrator=i) for i in sf.INTEGRATORS)
+    assert law.t.size < 0.65 * rk4.t.size  # measured 503 against 874 samples
+    for r in (law, rk4):  # what bounded the step is recorded, and it is what bounded the step
+        assert r.step == pytest.approx(min(1.0, 0.6 / sum(r.step_rates.values())), rel=1e-12)
+    assert (law.integrator, rk4.integrator) == ("lawson", "rk4")
+    assert rk4.step_rates["linear"] > 5 * law.step_rates["linear"]  # measured 0.634, 0.078
+    assert sf.solve(*args, step=0.5).step_rates == {}
+    for name in sf.SIGNALS:  # and both stay close to the fine one (measured 1.6e-3, 5e-4)
+        ref = fine[0].envelope(name)
+        assert np.max(np.abs(law.envelope(name) - ref)) < 3e-3 * np.max(ref), name
+    with pytest.raises(ValueError, match="integrator"):
+        sf.solve(*args, integrator="euler")
+
+
 def test_memoised_path_gives_the_cold_result_in_a_velocity_gain_sweep():
     # solve memoises the schedule and the modes per tuning and path, not per velocity gains:
     # a K_dp, K_dq sweep must reuse them and still give, bit for bit, what a cold call gives

@@ -65,11 +65,16 @@ def test_the_stored_study_supports_the_claims_of_the_page():
     peak_err = {k: abs(x["peak_p_slow"] / x["peak_p_full"] - 1) for k, x in rest.items()}
     assert peak_err[1e-3] < 0.05 and peak_err[1e-3] < peak_err[1e-2] < peak_err[0.1]
     assert peak_err[0.1] > 0.3  # where first order fails (the page says so)
-    # cost of one traverse (warm, same process, best of 41): the 100 x is met for Set 1;
-    # Set 2 (damped: a smaller default step, a faster full model) stays short, as the page says
+    # cost of one traverse (warm, same process, best of 41): the 100 x, as the page says
     t = r["timing"]
-    assert t["set1"]["ratio"] >= 100
-    assert t["set2"]["ratio"] > 30
+    assert t["set1"]["ratio"] >= 100 and t["set2"]["ratio"] >= 100
+    # the Lawson integrator takes Set 2's damping out of the step: fewer steps than RK4's
+    law, rk4 = t["set2"]["steps"]["lawson"], t["set2"]["steps"]["rk4"]
+    assert law["steps"] < 0.65 * rk4["steps"] and law["linear_rate"] < rk4["linear_rate"] / 5
+    for name in ("set1", "set2"):
+        for d in t[name]["steps"].values():  # the recorded rates are what set the step
+            rate = d["phase_rate"] + d["linear_rate"] + d["coupling_rate"]
+            assert d["step"] == pytest.approx(min(1.0, 0.6 / rate), rel=1e-12)
     for name in ("set1", "set2"):
         # the memo makes a warm solve cheaper than rebuilding the modes and the schedule
         assert t[name]["slow"] < t[name]["slow_cold"]
@@ -107,8 +112,10 @@ def test_the_stored_error_decomposition_supports_the_claims_of_the_page():
         assert t2[1e-2][k] == pytest.approx(t2[1e-5][k], rel=0.05), k
         # ... and the damped rates with a wider band remove most of it (below 1 %)
         assert c2[1e-3][k] < 0.01 and c2[1e-3][k] < t2[1e-3][k], k
-    for tip in (1e-3, 3e-3, 1e-2):  # the amplitude parts of tip and q are at the noise there
+    for tip in (1e-3, 3e-3, 1e-2):  # the amplitude parts of tip and q are tiny there ...
         assert t2[tip]["amp_tip"] < 1e-5 and t2[tip]["amp_q"] < 1e-5, tip
+    for k in ("amp_tip", "amp_q"):  # ... and, with a fixed step, grow at least as O(a)
+        assert np.log10(t2[1e-2][k] / t2[1e-3][k]) > 1.0, k
     kd = {(x["kdp"], x["kdq"], x["variant"]): x for x in r["scaling"]["kd"]}
     # K_dp alone costs p (the phase of the free oscillation after the acceleration jumps),
     # K_dq alone costs tip and q (the damping coupling of the pair outside the 0.25 band)

@@ -75,6 +75,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .result import Result
 
 __all__ = [
+    "INTEGRATORS",
     "MODE_NAMES",
     "SIGNALS",
     "TERMS_FILE",
@@ -98,6 +99,8 @@ __all__ = [
 MODE_NAMES = ("p", "upper", "lower")
 #: Signals :meth:`SlowFlowResult.envelope` rebuilds (as the full model's ``Result`` attributes).
 SIGNALS = ("tip", "p", "q")
+#: Integrators of :func:`solve` (the default first).
+INTEGRATORS = ("lawson", "rk4")
 #: The stored term table of the three-mode modulation equations (derived by :func:`modal_table`).
 TERMS_FILE = Path(__file__).with_name("slowflow_terms.json")
 _N_RES = 3
@@ -978,24 +981,51 @@ def _path_memo(
     return hit
 
 
+def _gain_free(
+    path: _Path, system: System
+) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray]:
+    """Return the coefficients at ``K_dp = K_dq = 0`` and the damping per unit gain (memo).
+
+    ``D`` is affine in the velocity gains, ``D = D_0 + K_dp m Phi_p Phi_p^T + K_dq m Phi_q
+    Phi_q^T`` (the damper terms of ``C`` in :func:`_coefficients`); nothing else depends on them.
+    """
+    key = ("gain_free", system.formulation)
+    if key not in path.extra:
+        nt = path.t.size
+        zero = np.zeros(nt)
+        base = _coefficients(
+            path.phi,
+            path.om2,
+            path.sd,
+            path.sdd,
+            zero,
+            zero,
+            path.dkp,
+            path.dkq,
+            path.tab3,
+            float(system.m),
+            1.0 if system.formulation == "lagrangian" else 0.0,
+        )
+        pp, pq = path.phi[:, 0, :], path.phi[:, 1, :]
+        unit_p = system.m * pp[:, :, None] * pp[:, None, :]
+        unit_q = system.m * pq[:, :, None] * pq[:, None, :]
+        path.extra[key] = (base, unit_p, unit_q)
+    return path.extra[key]
+
+
 def _coefficients_on(path: _Path, system: System, ctl: Any) -> ModalCoefficients:
     """Return the :class:`ModalCoefficients` of a :class:`_Path`, velocity gains of ``ctl``."""
-    nt = path.t.size
-    L = 1.0 if system.formulation == "lagrangian" else 0.0
-    domega, D, G, R, S, T = _coefficients(
-        path.phi,
-        path.om2,
-        path.sd,
-        path.sdd,
-        np.full(nt, float(ctl.kdp)),
-        np.full(nt, float(ctl.kdq)),
-        path.dkp,
-        path.dkq,
-        path.tab3,
-        float(system.m),
-        float(L),
-    )
-    tensors = {"P": np.zeros_like(T), "R": R, "S": S, "T": T, "D": D, "G": G}
+    (domega, D0, G, R, S, T), unit_p, unit_q = _gain_free(path, system)
+    D = D0 + float(ctl.kdp) * unit_p + float(ctl.kdq) * unit_q
+    return _with_damping(path, (domega, D, G, R, S, T))
+
+
+def _with_damping(path: _Path, parts: tuple[np.ndarray, ...]) -> ModalCoefficients:
+    domega, D, G, R, S, T = parts
+    if "P" not in path.extra:
+        path.extra["P"] = np.zeros_like(T)  # every quadratic term carries a rate
+        path.extra["p_static"] = -path.sdd / path.wp2
+    tensors = {"P": path.extra["P"], "R": R, "S": S, "T": T, "D": D, "G": G}
     return ModalCoefficients(
         t=path.t,
         s=path.s,
@@ -1005,9 +1035,35 @@ def _coefficients_on(path: _Path, system: System, ctl: Any) -> ModalCoefficients
         domega=domega,
         phi=path.phi,
         tensors=tensors,
-        p_static=-path.sdd / path.wp2,
+        p_static=path.extra["p_static"],
         tip=path.tip,
     )
+
+
+def _gammas_on(
+    path: _Path, system: System, ctl: Any, rows: np.ndarray, weight: np.ndarray, key: Any
+) -> np.ndarray:
+    """``weight`` times :func:`_gammas` of ``rows`` at the gains of ``ctl``, from memoised parts.
+
+    The coefficients are linear in the table's columns and the columns affine in the gains
+    (:func:`_gain_free`), so ``gamma = gamma_0 + K_dp gamma_p + K_dq gamma_q``; ``key`` names
+    ``rows`` and ``weight`` in the memo.
+    """
+    memo = ("gammas", system.formulation, key)
+    if memo not in path.extra:
+        (domega, D0, G, R, S, T), unit_p, unit_q = _gain_free(path, system)
+        z3, zn = np.zeros_like(T), np.zeros_like(G)
+        zo = np.zeros_like(domega)
+        path.extra[memo] = tuple(
+            _gammas(_with_damping(path, parts), rows) * weight
+            for parts in (
+                (domega, D0, G, R, S, T),
+                (zo, unit_p, zn, z3, z3, z3),
+                (zo, unit_q, zn, z3, z3, z3),
+            )
+        )
+    g0, gp, gq = path.extra[memo]
+    return g0 + float(ctl.kdp) * gp + float(ctl.kdq) * gq
 
 
 def modal_coefficients(
@@ -1059,53 +1115,84 @@ def modal_coefficients(
 # reference counting every row view ``gam[gi]`` passed to the right-hand side cost an atomic
 # increment and decrement (``docs/slowflow.md``, "Cost").
 @njit(cache=True, inline="always", **NO_REFCOUNT)
-def _sf_rhs(A, th, gam, gi, eq, f1, f2, ph, dA, E, new_theta):
-    nr = eq.size
+def _sf_rhs(A, th, gam, gi, eq, i1, i2, ip, pv, dA, Z, E, P, new_theta):
+    """``dA = sum_r gam[gi, r] A_f1 A_f2 e^{i d_r . theta}`` (conjugates as flagged).
+
+    Branch-free gathers (:func:`_kernel_rows`): ``Z = [A, conj(A), 1]`` and ``P = [e^{i pv_v .
+    theta}, their conjugates, 1]``; row ``r`` multiplies ``Z[i1[r]] Z[i2[r]] P[ip[r]]`` (a
+    linear row's ``i2`` and a phase-free row's ``ip`` point at the 1). ``P`` is recomputed
+    from the powers ``E`` of each ``e^{i theta_j}`` when ``new_theta``.
+    """
     nx = A.size
-    npm = ph.shape[1]
+    nv = pv.shape[0]
     for k in range(nx):
         dA[k] = 0.0
-    # E[j, d + 3] = e^{i d theta_j} for the phase-carrying modes, |d| <= 3
-    if new_theta:
-        for j in range(npm):
+        Z[k] = A[k]
+        Z[nx + k] = np.conj(A[k])
+    Z[2 * nx] = 1.0
+    if new_theta:  # E[j, d + 3] = e^{i d theta_j}, |d| <= 3: one sine and cosine per mode
+        for j in range(pv.shape[1]):
             e1 = math.cos(th[j]) + 1j * math.sin(th[j])
             E[j, 3] = 1.0
             for d in range(1, 4):
                 E[j, 3 + d] = E[j, 2 + d] * e1
                 E[j, 3 - d] = np.conj(E[j, 3 + d])
-    for r in range(nr):
-        x = A[f1[r, 0]]
-        if f1[r, 1]:
-            x = np.conj(x)
-        if f2[r, 0] >= 0:
-            y = A[f2[r, 0]]
-            if f2[r, 1]:
-                y = np.conj(y)
-            x = x * y
-        for j in range(npm):
-            d = ph[r, j]
-            if d != 0:
-                x = x * E[j, d + 3]
-        dA[eq[r]] += gam[gi, r] * x
+        for v in range(nv):
+            x = E[0, pv[v, 0] + 3]
+            for j in range(1, pv.shape[1]):
+                x = x * E[j, pv[v, j] + 3]
+            P[v] = x
+            P[nv + v] = np.conj(x)
+        P[2 * nv] = 1.0
+    for r in range(eq.size):
+        dA[eq[r]] += gam[gi, r] * (Z[i1[r]] * Z[i2[r]] * P[ip[r]])
+
+
+@njit(cache=True, inline="always", **NO_REFCOUNT)
+def _sf_coefs(t, tc, lo, top, i, gc, lc, omc, p, W, LW, OW):
+    """Interpolate the coefficient grid at ``t`` into row ``p`` of ``W``, ``LW``, ``OW``.
+
+    ``i`` is the interval found for the previous (earlier) time; returns the one of ``t``:
+    the last ``tc[i] <= t`` in ``[lo, top]`` (the piece of the motion ``t`` lies in).
+    """
+    while i < top and tc[i + 1] <= t:
+        i += 1
+    d = tc[i + 1] - tc[i]
+    w = (t - tc[i]) / (d if d > 1e-300 else 1e-300)
+    w = min(max(w, 0.0), 1.0)
+    for c in range(gc.shape[1]):
+        W[p, c] = (1.0 - w) * gc[i, c] + w * gc[i + 1, c]
+    for c in range(lc.shape[1]):
+        LW[p, c] = (1.0 - w) * lc[i, c] + w * lc[i + 1, c]
+    for c in range(omc.shape[1]):
+        OW[p, c] = (1.0 - w) * omc[i, c] + w * omc[i + 1, c]
+    return i
 
 
 @njit(cache=True, **NO_REFCOUNT)
 def _sf_steps(
     A,
-    gam,
-    om,
+    gc,
+    lc,
+    omc,
+    tc,
+    c_lo,
+    c_top,
     eq,
-    f1,
-    f2,
-    ph,
-    seg_first,
+    i1,
+    i2,
+    ip,
+    pv,
     seg_steps,
     seg_h,
     seg_t0,
+    seg_t1,
     kick,
     tout,
     Aout,
     thout,
+    omout,
+    segout,
     th,
     k1,
     k2,
@@ -1113,46 +1200,98 @@ def _sf_steps(
     k4,
     At,
     tt,
+    Z,
     E,
+    P,
+    X,
+    W,
+    LW,
+    OW,
 ):
-    """Classical RK4 over the segments into ``tout``, ``Aout``, ``thout`` (no allocation)."""
+    """Lawson RK4 over the segments into ``tout``, ``Aout``, ``thout``, ``omout`` (no allocation).
+
+    The coefficients are interpolated linearly from the grid ``tc`` (within each piece of the
+    motion) at the node, midpoint and end of every step; at a piece's ends the times move
+    inward by ``1e-9`` of its length (``s''`` is one-sided there). The resonant modes' own
+    linear rates (``lc``: the diagonal rows, ``A_k' = lam_k A_k + ...``) are integrated exactly
+    through the factors ``X[k] = exp(int lam_k)`` over the half and the whole step (Simpson's
+    rule on the node, midpoint and end values); classical RK4 acts on the rest. With ``lam = 0``
+    every factor is 1 and the step is classical RK4, bit for bit.
+    """
     nx = A.size
+    npm = lc.shape[1]
     nseg = seg_steps.size
     o = 0
     for j in range(nseg):
         h = seg_h[j]
-        g = seg_first[j]
+        a = seg_t0[j]
+        ns = seg_steps[j]
+        eps = 1e-9 * (seg_t1[j] - a)
+        lo = c_lo[j]
+        top = c_top[j]
         if j > 0 and kick[j] != 0.0:  # jump of the quasi-static p offset: p is continuous
             A[0] += kick[j] * (math.cos(th[0]) - 1j * math.sin(th[0]))
-        for n in range(seg_steps[j] + 1):
-            tout[o] = seg_t0[j] + n * h
+        ci = _sf_coefs(a + eps, tc, lo, top, lo, gc, lc, omc, 2, W, LW, OW)
+        for n in range(ns + 1):
+            tout[o] = a + n * h
+            segout[o] = j
             for i in range(nx):
                 Aout[o, i] = A[i]
                 thout[o, i] = th[i]
+                omout[o, i] = OW[2, i]  # the end of the last step is this node
             o += 1
-            if n == seg_steps[j]:
+            if n == ns:
                 break
-            gi = g + 2 * n
-            _sf_rhs(A, th, gam, gi, eq, f1, f2, ph, k1, E, True)
+            for c in range(W.shape[1]):  # the node: the previous step's end
+                W[0, c] = W[2, c]
+            for c in range(npm):
+                LW[0, c] = LW[2, c]
+            for c in range(nx):
+                OW[0, c] = OW[2, c]
+            ci = _sf_coefs(a + (h / 2.0) * (2 * n + 1), tc, lo, top, ci, gc, lc, omc, 1, W, LW, OW)
+            t1 = a + (h / 2.0) * (2 * n + 2)
+            if n + 1 == ns:
+                t1 -= eps
+            ci = _sf_coefs(t1, tc, lo, top, ci, gc, lc, omc, 2, W, LW, OW)
+            # X[0]: exp over [t, t + h/2], X[2]: over [t + h/2, t + h], X[1]: over the step
+            for k in range(npm):
+                l0 = LW[0, k]
+                lm = LW[1, k]
+                l1 = LW[2, k]
+                if l0 == 0.0 and lm == 0.0 and l1 == 0.0:
+                    X[0, k] = 1.0
+                    X[1, k] = 1.0
+                    X[2, k] = 1.0
+                else:
+                    half = h / 24.0 * (5.0 * l0 + 8.0 * lm - l1)
+                    rest = h / 24.0 * (-l0 + 8.0 * lm + 5.0 * l1)  # the two add up to Simpson's
+                    X[0, k] = np.exp(half)
+                    X[2, k] = np.exp(rest)
+                    X[1, k] = X[0, k] * X[2, k]
+            _sf_rhs(A, th, W, 0, eq, i1, i2, ip, pv, k1, Z, E, P, True)
             for i in range(nx):
-                At[i] = A[i] + 0.5 * h * k1[i]
-                tt[i] = th[i] + 0.5 * h * om[gi, i]
-            _sf_rhs(At, tt, gam, gi + 1, eq, f1, f2, ph, k2, E, True)
+                At[i] = X[0, i] * (A[i] + 0.5 * h * k1[i])
+                tt[i] = th[i] + 0.5 * h * OW[0, i]
+            _sf_rhs(At, tt, W, 1, eq, i1, i2, ip, pv, k2, Z, E, P, True)
             for i in range(nx):
-                At[i] = A[i] + 0.5 * h * k2[i]
-            _sf_rhs(At, tt, gam, gi + 1, eq, f1, f2, ph, k3, E, False)
+                At[i] = X[0, i] * A[i] + 0.5 * h * k2[i]
+            _sf_rhs(At, tt, W, 1, eq, i1, i2, ip, pv, k3, Z, E, P, False)
             for i in range(nx):
-                At[i] = A[i] + h * k3[i]
-                tt[i] = th[i] + h * om[gi + 2, i]
-            _sf_rhs(At, tt, gam, gi + 2, eq, f1, f2, ph, k4, E, True)
+                At[i] = X[1, i] * A[i] + h * (X[2, i] * k3[i])
+                tt[i] = th[i] + h * OW[2, i]
+            _sf_rhs(At, tt, W, 2, eq, i1, i2, ip, pv, k4, Z, E, P, True)
             for i in range(nx):
-                A[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-                th[i] += h / 6.0 * (om[gi, i] + 4.0 * om[gi + 1, i] + om[gi + 2, i])
+                A[i] = X[1, i] * A[i] + h / 6.0 * (
+                    X[1, i] * k1[i] + 2.0 * (X[2, i] * k2[i]) + 2.0 * (X[2, i] * k3[i]) + k4[i]
+                )
+                th[i] += h / 6.0 * (OW[0, i] + 4.0 * OW[1, i] + OW[2, i])
 
 
 @njit(cache=True)
-def _sf_run(A0, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, kick):
-    """Classical RK4 over the segments; coefficients at the nodes and midpoints of every step.
+def _sf_run(
+    A0, gc, lc, omc, tc, c_lo, c_top, eq, i1, i2, ip, pv, seg_steps, seg_h, seg_t0, seg_t1, kick
+):
+    """Lawson RK4 over the segments (:func:`_sf_steps`); returns t, A, theta, Omega, piece.
 
     Allocates the outputs and the work arrays; :func:`_sf_steps` (no reference counting) steps.
     """
@@ -1163,6 +1302,8 @@ def _sf_run(A0, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, ki
     tout = np.empty(nn)
     Aout = np.empty((nn, nx), dtype=np.complex128)
     thout = np.empty((nn, nx))
+    omout = np.empty((nn, nx))
+    segout = np.empty(nn, dtype=np.int64)
     A = A0.copy()
     th = np.zeros(nx)
     k1 = np.empty(nx, dtype=np.complex128)
@@ -1171,12 +1312,18 @@ def _sf_run(A0, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, ki
     k4 = np.empty(nx, dtype=np.complex128)
     At = np.empty(nx, dtype=np.complex128)
     tt = np.empty(nx)
-    E = np.empty((ph.shape[1], 7), dtype=np.complex128)
+    Z = np.empty(2 * nx + 1, dtype=np.complex128)
+    E = np.empty((pv.shape[1], 7), dtype=np.complex128)
+    P = np.empty(2 * pv.shape[0] + 1, dtype=np.complex128)
+    X = np.ones((3, nx), dtype=np.complex128)  # the spectators' stay 1
+    W = np.empty((3, gc.shape[1]), dtype=np.complex128)
+    LW = np.empty((3, lc.shape[1]), dtype=np.complex128)
+    OW = np.empty((3, nx))
     _sf_steps(
-        A, gam, om, eq, f1, f2, ph, seg_first, seg_steps, seg_h, seg_t0, kick,
-        tout, Aout, thout, th, k1, k2, k3, k4, At, tt, E,
+        A, gc, lc, omc, tc, c_lo, c_top, eq, i1, i2, ip, pv, seg_steps, seg_h, seg_t0, seg_t1,
+        kick, tout, Aout, thout, omout, segout, th, k1, k2, k3, k4, At, tt, Z, E, P, X, W, LW, OW,
     )  # fmt: skip
-    return tout, Aout, thout
+    return tout, Aout, thout, omout, segout
 
 
 def _segments(motion: Motion, t_end: float) -> list[tuple[float, float]]:
@@ -1282,7 +1429,7 @@ def _quad_kernel(P, R, S, T, om, kap, eq, f1, f2):
     return out
 
 
-def _from_state(u: np.ndarray, ud: np.ndarray, lam: np.ndarray) -> np.ndarray:
+def _from_state(u: Any, ud: Any, lam: Any) -> Any:
     """Solve ``u = A + conj(A)``, ``u' = lam A + conj(lam A)`` for ``A``.
 
     ``lam = i Omega + kappa``; ``kappa = 0`` gives ``A = (u - i u'/Omega) / 2``.
@@ -1380,6 +1527,64 @@ def _grid(
     return np.concatenate(times), np.concatenate(seg), np.array(ns, dtype=np.int64), np.array(hs)
 
 
+_KERNEL_ROWS: dict[tuple[bytes, int, str], tuple[np.ndarray, ...]] = {}
+
+
+def _kernel_rows(rows: np.ndarray, nx: int, integrator: str) -> tuple[np.ndarray, ...]:
+    """``own, quad, lin, eq, i1, i2, ip, pv``: the kernel's view of the table's ``rows`` (memo).
+
+    ``own`` flags each resonant mode's own linear rate (its phase-free diagonal row), exact
+    under ``"lawson"`` and left out of the RK4 stages; ``quad`` the quadratic rows, ``lin`` the
+    other linear ones (with ``quad``, they bound the default step). The kernel's rows are those
+    not ``own``, then the spectators' diagonal rows. ``i1``, ``i2`` index ``[A, conj(A), 1]``
+    and ``ip`` indexes ``[e^{i pv . theta}, conjugates, 1]``, ``pv`` the distinct phase vectors
+    up to sign (first nonzero entry positive), products of powers of each ``e^{i theta_j}``
+    (:func:`_sf_rhs`).
+    """
+    key = (rows.tobytes(), nx, integrator)
+    if key not in _KERNEL_ROWS:
+        tab = _compiled_table()
+        own = (
+            (tab.f2[rows, 0] < 0)
+            & (tab.f1[rows, 0] == tab.eq[rows])
+            & (tab.f1[rows, 1] == 0)
+            & ~np.any(tab.phase[rows] != 0, axis=1)
+        )
+        if integrator == "rk4":
+            own[:] = False
+        krows = rows[~own]
+        if np.any(np.abs(tab.phase[krows]) > 3):
+            raise RuntimeError("the term table has a phase with |d_j| > 3")
+        spect = np.arange(_N_RES, nx)
+        eq = np.concatenate([tab.eq[krows], spect]).astype(np.int64)
+        one = 2 * nx  # Z[2 nx] = 1
+        i1 = np.concatenate([tab.f1[krows, 0] + nx * tab.f1[krows, 1], spect])
+        f2 = tab.f2[krows]
+        i2 = np.concatenate(
+            [np.where(f2[:, 0] >= 0, f2[:, 0] + nx * f2[:, 1], one), 0 * spect + one]
+        )
+        vecs: list[tuple[int, ...]] = []
+        sign = np.zeros(eq.size, dtype=np.int64)
+        vi = np.zeros(eq.size, dtype=np.int64)
+        for r, d in enumerate(tab.phase[krows]):  # phases only over the resonant modes
+            nz = np.flatnonzero(d)
+            if nz.size:
+                sign[r] = 1 if d[nz[0]] > 0 else -1
+                v = tuple(int(x) for x in sign[r] * d)
+                if v not in vecs:
+                    vecs.append(v)
+                vi[r] = vecs.index(v)
+        nv = len(vecs)
+        ip = np.where(sign > 0, vi, np.where(sign < 0, nv + vi, 2 * nv))
+        pv = np.array(vecs, dtype=np.int64).reshape(nv, _N_RES)
+        if len(_KERNEL_ROWS) >= 256:
+            _KERNEL_ROWS.pop(next(iter(_KERNEL_ROWS)))
+        quad = tab.f2[rows, 0] >= 0
+        lin = ~quad & ~own  # the own rates are exact: they do not bound the step
+        _KERNEL_ROWS[key] = (own, quad, lin, eq, i1.astype(np.int64), i2.astype(np.int64), ip, pv)
+    return _KERNEL_ROWS[key]
+
+
 def solve(
     system: System,
     motion: Motion,
@@ -1394,6 +1599,7 @@ def solve(
     sample_dt: float = 0.05,
     window: float = 10.0,
     damped_rates: bool = False,
+    integrator: str = "lawson",
 ) -> SlowFlowResult:
     """Integrate the slow flow of the tuned system along the cart's motion.
 
@@ -1431,6 +1637,12 @@ def solve(
         factor and frequency shift), ``u' = (i Omega + kappa) A e^{i theta} + cc``: the
         coupling then is first order in the damping as well (strict first order drops these
         O(a^2 mu) terms; they matter when ``mu / Omega`` is not small, e.g. Set 2).
+    integrator : {"lawson", "rk4"}
+        ``"lawson"`` (default) integrates each resonant mode's own linear rate (its damping,
+        adiabatic factor and frequency shift: the phase-free diagonal rows) exactly, by an
+        integrating factor, and RK4 the rest (Lawson's method); the default step is then bounded
+        by the coupling and the phase rates alone. ``"rk4"``: classical RK4 on everything, the
+        default step bounded by the damping too (Set 2's damping halves it).
 
     Returns
     -------
@@ -1451,6 +1663,8 @@ def solve(
     coef_dt = check_real("coef_dt", coef_dt, lo=1e-3, hi=1e4)
     sample_dt = check_real("sample_dt", sample_dt, lo=1e-4, hi=t_end)
     window = check_real("window", window, lo=0.0, lo_open=True)
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator = {integrator!r} is not one of {', '.join(INTEGRATORS)}")
     ctl = controller if controller is not None else ConstantGains()
     segs, tc, seg_c, path = _path_memo(system, motion, ctl, t_end, coef_dt)
     co = _coefficients_on(path, system, ctl)
@@ -1458,18 +1672,22 @@ def solve(
     if band not in path.extra:  # the phase rates and the band's weights: the modes' alone
         rate_all = co.omega[:, :_N_RES] @ tab.phase.T  # (t, rows): d . Omega
         wgt = _taper(rate_all, band)
-        path.extra[band] = (rate_all, wgt, np.flatnonzero(np.any(wgt > 0, axis=0)))
-    rate_all, wgt, cand = path.extra[band]
-    gam_c = _gammas(co, cand) * wgt[:, cand]
+        cand = np.flatnonzero(np.any(wgt > 0, axis=0))
+        # each candidate's fastest phase rate where it counts (bounds the default step)
+        top = np.max(np.abs(rate_all[:, cand]) * (wgt[:, cand] > 0), axis=0)
+        path.extra[band] = (rate_all, wgt, cand, top)
+    rate_all, wgt, cand, top_rate = path.extra[band]
+    gam_c = _gammas_on(path, system, ctl, cand, wgt[:, cand], band)
     nx = system.n_modes + 2
     # spectators (beam-like modes above the pair): linear rows, as the table's diagonal rows
     spect = np.arange(_N_RES, nx)
-    om_s = co.omega[:, spect]
-    gam_s = (
-        -0.5 * co.tensors["D"][:, spect, spect]
-        + 0.5j * co.tensors["G"][:, spect, spect] / om_s
-        - 0.5 * co.domega[:, spect] / om_s
-    )
+    skey = ("spectators", system.formulation)
+    if skey not in path.extra:  # their gyroscopic and adiabatic parts: free of the gains
+        om_s = co.omega[:, spect]
+        path.extra[skey] = (
+            0.5j * co.tensors["G"][:, spect, spect] / om_s - 0.5 * co.domega[:, spect] / om_s
+        )
+    gam_s = path.extra[skey] - 0.5 * co.tensors["D"][:, spect, spect]
     kappa = np.zeros(co.omega.shape, dtype=complex)  # each mode's own linear rate
     if damped_rates:
         diag = np.array([_row(None, k, [[k, 0]], [0, 0, 0]) for k in range(_N_RES)])
@@ -1479,74 +1697,79 @@ def solve(
         gam_c[:, quad] = _quadratic_gammas(co, cand[quad], kappa[:, :_N_RES]) * wgt[:, cand[quad]]
     big = np.max(np.abs(gam_c), axis=0)
     keep = big > 1e-12 * max(1.0, float(np.max(big, initial=0.0)))
-    rows, gam_c = cand[keep], gam_c[:, keep]
+    rows, gam_c, big, top_rate = cand[keep], gam_c[:, keep], big[keep], top_rate[keep]
+    own, quad, lin, eq, i1, i2, ip, pv = _kernel_rows(rows, nx, integrator)
+    lam_c = np.zeros((gam_c.shape[0], _N_RES), dtype=complex)
+    lam_c[:, tab.eq[rows[own]]] = gam_c[:, own]
     if "M0" not in path.extra:
         path.extra["M0"] = _mass_at_start(co, system)
     A0 = _initial_amplitudes(co, initial, system, kappa[0], path.extra["M0"])
     if step is None:
-        lin = tab.f2[rows, 0] < 0
-        ph_rate = np.abs(rate_all[:, rows]) * (wgt[:, rows] > 0)
-        amax = (
-            2.0
-            * float(np.max(np.abs(A0[:_N_RES])))
-            * math.sqrt(float(np.max(co.omega[:, :_N_RES]) / np.min(co.omega[:, :_N_RES])))
-        )
-        rate = float(
-            np.max(ph_rate, initial=0.0)
-            + np.max(np.abs(gam_c[:, lin]), initial=0.0)
-            + amax * np.max(np.abs(gam_c[:, ~lin]), initial=0.0)
-        )
-        h = min(1.0, accuracy / max(rate, 1e-12))
+        if "om_ratio" not in path.extra:
+            om = co.omega[:, :_N_RES]
+            path.extra["om_ratio"] = math.sqrt(float(np.max(om) / np.min(om)))
+        amax = 2.0 * float(np.max(np.abs(A0[:_N_RES]))) * path.extra["om_ratio"]
+        rates = {
+            "phase": float(np.max(top_rate, initial=0.0)),
+            "linear": float(np.max(big[lin], initial=0.0)),
+            "coupling": amax * float(np.max(big[quad], initial=0.0)),
+        }
+        h = min(1.0, accuracy / max(sum(rates.values()), 1e-12))
     else:
         h = check_real("step", step, lo=1e-6, hi=t_end)
-    ts, seg_t, steps, hs = _grid(segs, h, 2, 1)
-    # coefficients vary on the scale of the motion: linear in between the coefficient grid
+        rates = {}
+    # RK4 steps of at most h per piece of the motion (as _grid(segs, h, 2, 1), times in the kernel)
+    steps = np.array([max(1, math.ceil((b - a) / h - 1e-9)) for a, b in segs], dtype=np.int64)
+    t0, t1 = np.array(segs).T
+    hs = (t1 - t0) / steps
+    if "pieces" not in path.extra:  # each piece's interval range on the coefficient grid
+        lo = np.searchsorted(seg_c, np.arange(len(segs)))
+        hi = np.searchsorted(seg_c, np.arange(len(segs)), side="right") - 1
+        path.extra["pieces"] = (lo, hi, np.maximum(lo, hi - 1))
+    c_lo, c_hi, c_top = path.extra["pieces"]
+    if damped_rates or "kick" not in path.extra:  # p's amplitude jump where a piece starts
+        kick = np.zeros(len(segs), dtype=complex)
+        for j in range(1, len(segs)):
+            du = -math.sqrt(system.m) * (co.p_static[c_lo[j]] - co.p_static[c_hi[j - 1]])
+            lam = 1j * co.omega[c_lo[j], 0] + kappa[c_lo[j], 0]
+            kick[j] = _from_state(du, 0.0, lam)
+        if not damped_rates:  # kappa = 0: the path's alone
+            path.extra["kick"] = kick
+    kick = path.extra["kick"] if not damped_rates else kick
+    # the coefficients vary on the scale of the motion: linear in between the coefficient grid
     # (its error in theta is -(dt^2/12) times the change of Omega' over the run)
-    iw = _interp_weights(tc, seg_c, ts, seg_t)
-    gam_all = _lerp(np.concatenate([gam_c, gam_s], axis=1), *iw)
-    om_t = _lerp(co.omega, *iw)
-    eq = np.concatenate([tab.eq[rows], spect])
-    f1 = np.concatenate([tab.f1[rows], np.stack([spect, 0 * spect], axis=1)]).astype(np.int64)
-    f2 = np.concatenate([tab.f2[rows], np.tile([-1, 0], (spect.size, 1))]).astype(np.int64)
-    ph = np.zeros((eq.size, _N_RES), dtype=np.int64)  # phases only over the resonant modes
-    ph[: rows.size] = tab.phase[rows]
-    if np.any(np.abs(ph) > 3):
-        raise RuntimeError("the term table has a phase with |d_j| > 3")
-    first_c = np.searchsorted(seg_c, np.arange(len(segs)))
-    last_c = np.searchsorted(seg_c, np.arange(len(segs)), side="right") - 1
-    kick = np.zeros(len(segs), dtype=complex)
-    for j in range(1, len(segs)):
-        du = -math.sqrt(system.m) * (co.p_static[first_c[j]] - co.p_static[last_c[j - 1]])
-        lam = 1j * co.omega[first_c[j], 0] + kappa[first_c[j], 0]
-        kick[j] = _from_state(np.array([du]), np.zeros(1), np.array([lam]))[0]
-    first = np.searchsorted(seg_t, np.arange(len(segs))).astype(np.int64)
-    t0 = np.array([a for a, _ in segs])
-    tn, An, thn = _sf_run(
+    tn, An, thn, omn, segn = _sf_run(
         A0,
-        np.ascontiguousarray(gam_all),
-        np.ascontiguousarray(om_t),
+        np.ascontiguousarray(np.concatenate([gam_c[:, ~own], gam_s], axis=1)),
+        lam_c,
+        np.ascontiguousarray(co.omega),
+        tc,
+        c_lo,
+        c_top,
         eq,
-        f1,
-        f2,
-        ph,
-        first,
+        i1,
+        i2,
+        ip,
+        pv,
         steps,
         hs,
         t0,
+        t1,
         kick,
     )
-    node = np.concatenate([f + 2 * np.arange(n + 1) for f, n in zip(first, steps, strict=True)])
     return SlowFlowResult(
         t=tn,
         A=An,
         theta=thn,
-        omega=om_t[node],
-        segment=seg_t[node],
+        omega=omn,
+        segment=segn,
         coef=co,
         coef_segment=seg_c,
         system=system,
         rows=rows,
         step=float(h),
+        integrator=integrator,
+        step_rates=rates,
         sample_dt=sample_dt,
         window=window,
         wall_time=time.perf_counter() - t_wall,
@@ -1626,6 +1849,13 @@ class SlowFlowResult:
         Rows of the term table kept (:func:`load_table`).
     step : float
         RK4 step.
+    integrator : str
+        ``"lawson"`` or ``"rk4"`` (:func:`solve`).
+    step_rates : dict of str to float
+        What bounded the default step (1 / tau): ``"phase"`` (the largest kept phase rate),
+        ``"linear"`` (the largest linear rate the RK4 stages see: under ``"lawson"`` not the
+        modes' own), ``"coupling"`` (the quadratic terms at the initial amplitude); the step
+        is ``accuracy`` over their sum, at most 1. Empty when ``step`` was given.
     sample_dt, window : float
         Sample spacing of the rebuilt signals and the envelope window.
     wall_time : float
@@ -1642,6 +1872,8 @@ class SlowFlowResult:
     system: System
     rows: np.ndarray
     step: float
+    integrator: str
+    step_rates: dict[str, float]
     sample_dt: float
     window: float
     wall_time: float
