@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -470,7 +471,11 @@ def test_cli_slowflow_writes_envelopes_figure_and_timings(tmp_path):
     assert rec["timings"]["full_s"] > 0 and rec["timings"]["slowflow_s"] > 0
     assert rec["envelopes"]["tip"]["max_error_over_peak"] < 0.01
     ds = xr.open_dataset(out / "slowflow.nc", engine="h5netcdf")
-    assert "envelope_q" in ds and ds["envelope_q"].attrs["units"] == "l"
+    # CF units: nondimensional is "1" ("l" would be the litre to a UDUNITS reader)
+    for v in [*ds.data_vars, "t", "t_sample"]:
+        unit = "rad" if v == "phase" else "1"
+        assert ds[v].attrs["units"] == unit and ds[v].attrs["long_name"], v
+    assert "envelope_q" in ds and "time" not in ds.coords  # no SI time without [physical]
     ds.close()
     assert (out / "slowflow.png").is_file()
     # bad input: one line, exit 2, nothing written
@@ -478,3 +483,35 @@ def test_cli_slowflow_writes_envelopes_figure_and_timings(tmp_path):
     assert not (tmp_path / "bad").exists()
     # the folder is beamcart's: --force may replace it
     assert main(["slowflow", str(cfg), "--out", str(out), "--force", "--no-full", "--quiet"]) == 0
+
+
+def test_cli_slowflow_si_config_reports_si_and_refuses_a_used_out_before_any_work(tmp_path):
+    import time
+
+    import xarray as xr
+
+    from beamcart.cli import main
+    from beamcart.config import load_config
+
+    src = Path("examples/physical_steel_strip.toml")
+    sc = load_config(src).scales
+    out = tmp_path / "out"
+    assert main(["slowflow", str(src), "--out", str(out), "--no-full", "--quiet"]) == 0
+    rec = json.loads((out / "slowflow.json").read_text())
+    assert rec["physical_units"]["scales"]["time_s"] == pytest.approx(sc.time)
+    env, si = rec["envelopes"]["q"], rec["si"]["envelopes"]["q"]
+    assert si["peak_m"] == pytest.approx(env["peak"] * sc.length, rel=1e-12)
+    assert si["t_peak_s"] == pytest.approx(env["t_peak"] * sc.time, rel=1e-12)
+    ds = xr.open_dataset(out / "slowflow.nc", engine="h5netcdf")
+    assert ds["time_sample"].attrs["units"] == "s"
+    assert np.allclose(ds["time_sample"].values, ds["t_sample"].values * sc.time, rtol=1e-12)
+    assert ds.attrs["scale_length_m"] == pytest.approx(sc.length)
+    ds.close()
+    # a folder of the user's: refused at once (not after the simulation), left as it was
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    t0 = time.perf_counter()
+    assert main(["slowflow", str(src), "--out", str(mine)]) == 2
+    assert time.perf_counter() - t0 < 1.0  # no full simulation (0.07 s warm, 35 s cold)
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]

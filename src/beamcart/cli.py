@@ -984,6 +984,8 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     cfg = _load(args.config)
     if not (math.isfinite(args.band) and 0 < args.band <= 10):
         raise UsageError(f"--band = {args.band!r} must be in (0, 10]")
+    check_output_path(args.out, args.force)  # before any work
+    sc = cfg.scales
     try:  # everything is computed (and checked) before anything is written
         slow = solve(
             cfg.plant_system,
@@ -1002,7 +1004,11 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     if not args.no_full:
         from .simulate import simulate
 
-        _log(args, f"full simulation of {args.config} (t_end = {cfg.t_end:g}) for the overlay")
+        t_si = "" if sc is None else f" = {sc.time_to_si(cfg.t_end):.4g} s"
+        _log(
+            args,
+            f"full simulation of {args.config} (t_end = {cfg.t_end:g}{t_si}) for the overlay",
+        )
         t0 = time.perf_counter()
         full = simulate(
             cfg.plant_system,
@@ -1045,10 +1051,23 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
         },
         "envelopes": summary,
     }
+    if sc is not None:  # the same in SI units (the NetCDF has the times in s alongside)
+
+        def in_si(k: str, v: float) -> tuple[str, float]:
+            return ("t_peak_s", v * sc.time) if k == "t_peak" else (f"{k}_m", v * sc.length)
+
+        record["physical_units"] = cfg.provenance
+        record["si"] = {
+            "envelopes": {
+                name: dict(in_si(k, v) for k, v in rec.items() if k != "max_error_over_peak")
+                for name, rec in summary.items()
+            },
+            "scales": {"length_m": sc.length, "time_s": sc.time, "mass_kg": sc.mass},
+        }
     out = OutputDir(args.out, args.force)
     try:
         write_json(out.path("slowflow.json"), record)
-        ds = slow.to_xarray()
+        ds = slow.to_xarray(sc)
         ds.attrs.update(config_sha256=cfg.digest())
         from .fileio import atomic_write
 
@@ -1063,10 +1082,16 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     except BaseException:
         out.discard()
         raise
-    ratio = (
-        f", {t_full / t_slow:.0f} x faster than the full model ({t_full:.2f} s)" if t_full else ""
+    ratio = ""
+    if t_full:
+        x = t_full / t_slow
+        ratio = f", {x:.0f} x" if x >= 10 else f", {x:.2g} x"
+        ratio += f" less than the full model's {t_full:.2f} s"
+    _log(
+        args,
+        f"slow flow in {1e3 * t_slow:.1f} ms (a first call: it includes the modes along the "
+        f"path and any compilation){ratio}; wrote {dest}",
     )
-    _log(args, f"slow flow in {1e3 * t_slow:.1f} ms{ratio}; wrote {dest}")
     return 0
 
 

@@ -65,7 +65,7 @@ from .control import ConstantGains, is_sampled
 from .metrics import envelope as _metrics_envelope
 from .model import G_KP, G_KQ, NO_REFCOUNT, gain_pieces
 from .motion import Motion
-from .params import Initial, System, check_real
+from .params import Initial, Scales, System, check_real
 from .piecewise import pp_table
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -1951,8 +1951,18 @@ class SlowFlowResult:
         """Times of :meth:`samples` and :meth:`envelope`."""
         return self.samples()[0]
 
-    def to_xarray(self) -> xr.Dataset:
+    def to_xarray(self, scales: Scales | None = None) -> xr.Dataset:
         """Amplitudes, phases, frequencies (node times) and envelopes (sample times).
+
+        Every variable is nondimensional (``units = "1"``, eq. 2.1: lengths in units of the beam
+        length l, times in units of tau), as :meth:`beamcart.Result.to_xarray`.
+
+        Parameters
+        ----------
+        scales : Scales, optional
+            For a case described in SI units: adds the auxiliary coordinates ``time`` along
+            ``t`` and ``time_sample`` along ``t_sample`` in seconds, and the global attributes
+            ``scale_length_m``, ``scale_time_s``, ``scale_mass_kg`` to convert back.
 
         Returns
         -------
@@ -1970,8 +1980,8 @@ class SlowFlowResult:
                 ("t", "mode"),
                 self.amplitudes,
                 {
-                    "units": "l (modal, mass-normalised)",
-                    "long_name": "slow-flow amplitude a_k = 2 |A_k|",
+                    "units": "1",
+                    "long_name": "slow-flow amplitude a_k = 2 |A_k| (modal, mass-normalised)",
                 },
             ),
             "phase": (
@@ -1982,28 +1992,40 @@ class SlowFlowResult:
             "omega": (
                 ("t", "mode"),
                 self.omega[:, :r],
-                {"units": "rad / tau", "long_name": "frozen-state linear frequency Omega_k"},
+                {"units": "1", "long_name": "frozen-state linear frequency Omega_k (rad / tau)"},
             ),
         }
         for name in SIGNALS:
             data[name] = (
                 ("t_sample",),
                 sig[name],
-                {"units": "l", "long_name": f"{name} rebuilt from the slow flow"},
+                {"units": "1", "long_name": f"{name} rebuilt from the slow flow (units of l)"},
             )
             data[f"envelope_{name}"] = (
                 ("t_sample",),
                 self.envelope(name),
                 {
-                    "units": "l",
-                    "long_name": f"envelope of {name}, window {self.window:g} tau",
+                    "units": "1",
+                    "long_name": f"envelope of {name} (units of l), window {self.window:g} tau",
                 },
             )
         coords = {
-            "t": ("t", self.t, {"units": "tau", "long_name": "time (RK4 nodes)"}),
-            "t_sample": ("t_sample", ts, {"units": "tau", "long_name": "time (samples)"}),
+            "t": ("t", self.t, {"units": "1", "long_name": "nondimensional time t / tau (nodes)"}),
+            "t_sample": (
+                "t_sample",
+                ts,
+                {"units": "1", "long_name": "nondimensional time t / tau (samples)"},
+            ),
             "mode": ("mode", list(MODE_NAMES)),
         }
+        if scales is not None:  # an SI case: the times in seconds alongside, on the same axes
+            for name, tt in (("time", self.t), ("time_sample", ts)):
+                dim = "t" if name == "time" else "t_sample"
+                coords[name] = (
+                    dim,
+                    scales.time_to_si(tt),
+                    {"long_name": "time", "units": "s", "standard_name": "time"},
+                )
         attrs = {
             **{f"system_{k}": v for k, v in self.system.to_dict().items()},
             "step": self.step,
@@ -2013,6 +2035,10 @@ class SlowFlowResult:
             "beamcart_version": __version__,
             "Conventions": "CF-1.8",
         }
+        if scales is not None:
+            attrs.update(
+                scale_length_m=scales.length, scale_time_s=scales.time, scale_mass_kg=scales.mass
+            )
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def plot(self, full: Result | None = None, ax: Any = None) -> Figure:
