@@ -85,3 +85,15 @@ def test_physical_values_that_overflow_are_a_valueerror():
     huge = dict(tiny, length=1e200, area=1e200, density=1e200)
     with pytest.raises(ValueError, match="no finite time or mass scale"):
         Physical(**huge).scales()
+
+
+def test_supports_names_each_end_of_every_boundary():
+    from beamcart.params import BOUNDARIES, supports
+
+    ends = {b: supports(b) for b in BOUNDARIES}
+    assert ends["clamped-free"] == ("clamped", "free")
+    assert ends["pinned-pinned"] == ("pinned", "pinned")
+    # the tip moves (the plots and the animation show it) for the cantilever only
+    assert [b for b, (_, right) in ends.items() if right == "free"] == ["clamped-free"]
+    with pytest.raises(ValueError, match="boundary"):
+        supports("free-clamped")

@@ -37,7 +37,7 @@ import numpy as np
 
 from .basis import basis_for
 from .fileio import atomic_write
-from .params import check_real
+from .params import check_real, supports
 
 if TYPE_CHECKING:  # pragma: no cover
     from .basis import ModeBasis
@@ -273,7 +273,7 @@ class Scene:
         self.result = result
         n = int(result.system.n_modes)
         self._basis = basis if basis is not None else basis_for(result.system)
-        left, right = str(getattr(result.system, "boundary", "clamped-free")).split("-")
+        left, right = supports(str(getattr(result.system, "boundary", "clamped-free")))
         if int(self._basis.n) != n:
             raise ValueError(f"basis has {self._basis.n} modes; the result has {n}")
         if not 11 <= points <= 2001:

@@ -24,6 +24,7 @@ __all__ = [
     "Scales",
     "System",
     "check_real",
+    "supports",
 ]
 
 #: Names accepted for :attr:`System.formulation`.
@@ -31,6 +32,33 @@ FORMULATIONS = ("lagrangian", "thesis", "large_amplitude")
 #: Names accepted for :attr:`System.boundary`: the support at ``x = 0``, then at ``x = 1``
 #: (the modes are those of :func:`beamcart.basis.basis_for`).
 BOUNDARIES = ("clamped-free", "pinned-pinned", "clamped-clamped", "clamped-pinned")
+
+
+def supports(boundary: str) -> tuple[str, str]:
+    """Return the supports at ``x = 0`` and ``x = 1`` of a :data:`BOUNDARIES` name.
+
+    Parameters
+    ----------
+    boundary : str
+        One of :data:`BOUNDARIES`, e.g. ``"clamped-free"``.
+
+    Returns
+    -------
+    tuple of str
+        ``(left, right)``, e.g. ``("clamped", "free")``: the right end is free (a tip that
+        moves) only for the cantilever.
+
+    Raises
+    ------
+    ValueError
+        If ``boundary`` is not one of :data:`BOUNDARIES`.
+    """
+    if boundary not in BOUNDARIES:
+        raise ValueError(f"boundary = {boundary!r} is not one of {', '.join(BOUNDARIES)}")
+    left, right = boundary.split("-")
+    return left, right
+
+
 #: Names accepted for :attr:`System.load`: what the cart carries (``docs/model.md``).
 LOADS = ("spring_mass", "rigid_mass", "force")
 #: Bound on the magnitude of every feedback gain (a larger one is a unit error, not a design);

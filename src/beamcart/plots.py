@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .params import supports
+
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
@@ -46,7 +48,7 @@ def response_plot(result: Result, ax: Any = None, title: str | None = None) -> F
     sc = getattr(result, "scales", None)  # an SI run: seconds and metres
     ft, fl = (1.0, 1.0) if sc is None else (sc.time, sc.length)
     unit = "" if sc is None else " [m]"
-    if str(getattr(result.system, "boundary", "clamped-free")).endswith("-free"):
+    if supports(str(getattr(result.system, "boundary", "clamped-free")))[1] == "free":
         beam = (result.tip, "(c) tip deflection v(1,t)")
     else:
         beam = (result.deflection(0.5), "(c) midspan deflection v(1/2,t)")
