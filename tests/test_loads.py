@@ -239,7 +239,7 @@ def test_separation_detector_fires_where_the_hand_calculation_says():
     assert abs(sep[0][1] - (1 - 1 / np.sqrt(2)) / 2) < 2e-5
     with pytest.warns(RuntimeWarning, match="would lift off"):
         r.check_contact()
-    with pytest.raises(ValueError, match=r"first t = 0 \.\. 0\.1464"):
+    with pytest.raises(ValueError, match=r"first from t = 0 \(s = 0\) to t = 0\.1464"):
         r.check_contact("raise")
     r.check_contact("ignore")
     with pytest.raises(ValueError, match="on_separation = 'stop'"):
@@ -315,6 +315,27 @@ def test_run_stops_where_the_load_lifts_off():
         simulate(sysm, motion, on_separation="raise")
     with pytest.raises(ValueError, match="on_separation = 'warn' needs gravity > 0"):
         simulate(System(load="rigid_mass"), motion, on_separation="warn")
+
+
+def test_lift_off_messages_of_an_si_run_give_seconds_and_metres():
+    # the run above with scales attached (as an SI config's): the same crossing, also in SI
+    from beamcart.params import Scales
+
+    sc = Scales(length=2.0, time=0.5, mass=3.0)
+    sysm = System(load="rigid_mass", m=1e-4, gravity=1.0, n_modes=16)
+    motion = ConstantSpeed(s0=0.9, s1=0.0, T=0.45)
+    kw = dict(sample_dt=1e-3, rtol=1e-11, atol=1e-14)
+    r = simulate(sysm, motion, Initial(tip=0.0, static=True), on_separation="stop", scales=sc, **kw)
+    assert r.scales == sc and not r.complete
+    ((t0, _),) = r.separations()
+    s0 = float(motion.position(t0))
+    where = f"t = {t0:.6g} = {t0 * sc.time:.4g} s (s = {s0:.4g} = {2.0 * s0:.4g} m)"
+    assert r.when(t0) == where and where in r.stats.message
+    full = simulate(sysm, motion, Initial(tip=0.0, static=True), scales=sc, **kw)
+    with pytest.raises(ValueError, match=r"first from t = .* s \(s = .* m\) to t = .* s;"):
+        full.check_contact("raise")
+    plain = simulate(sysm, motion, Initial(tip=0.0, static=True), **kw)
+    assert plain.scales is None and plain.when(t0) == f"t = {t0:.6g} (s = {s0:.4g})"
 
 
 def test_a_start_that_does_not_rest_on_the_beam_is_named_as_such():

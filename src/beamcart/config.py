@@ -230,8 +230,9 @@ class RunConfig:
             self.bound_controller,
             solver=self.solver,
             progress=progress,
+            scales=self.scales,
         )
-        return r if self.scales is None else dataclasses.replace(r, scales=self.scales)
+        return r
 
     @property
     def scales(self) -> Scales | None:

@@ -684,6 +684,26 @@ class Result:
             out.append((start, float(t[-1])))
         return out
 
+    def when(self, t: float) -> str:
+        """Name a moment of the run for a message: its time and the cart's position.
+
+        Parameters
+        ----------
+        t : float
+            Nondimensional time.
+
+        Returns
+        -------
+        str
+            ``"t = 12.5 (s = 0.42)"``; for a run with :attr:`scales` also in SI,
+            ``"t = 12.5 = 6.7 s (s = 0.42 = 5.04 m)"``.
+        """
+        s = float(self.motion.position(t))
+        sc = self.scales
+        if sc is None:
+            return f"t = {t:.6g} (s = {s:.4g})"
+        return f"t = {t:.6g} = {sc.time_to_si(t):.4g} s (s = {s:.4g} = {s * sc.length:.4g} m)"
+
     def check_contact(self, on_separation: str = "warn", basis: ModeBasis | None = None) -> None:
         """Warn about, or refuse, a run in which the load would lift off the beam.
 
@@ -715,8 +735,9 @@ class Result:
         t0, t1 = sep[0]
         msg = (
             f"the contact force is negative (the load would lift off) on {len(sep)} interval(s), "
-            f"first t = {t0:.6g} .. {t1:.6g} (s = {float(self.motion.position(t0)):.4g}); the "
-            "model keeps it on the beam, so the response past there is not physical"
+            f"first from {self.when(t0)} to t = {t1:.6g}"
+            + ("" if self.scales is None else f" = {self.scales.time_to_si(t1):.4g} s")
+            + "; the model keeps it on the beam, so the response past there is not physical"
         )
         if on_separation == "raise":
             raise ValueError(msg)

@@ -65,7 +65,7 @@ from .model import (
     static_state,
 )
 from .motion import Motion
-from .params import Initial, System, check_real
+from .params import Initial, Scales, System, check_real
 from .result import Result, SolverStats, run_digest
 
 __all__ = [
@@ -1112,7 +1112,7 @@ def _integrate(prep: Prepared, opts: SolverOptions, bar: _Progress) -> float:
     return time.perf_counter() - wall0
 
 
-def finish(prep: Prepared, wall: float) -> Result:
+def finish(prep: Prepared, wall: float, scales: Scales | None = None) -> Result:
     """Turn an integrated run into its :class:`Result` (diagnostics, statistics, hash).
 
     Parameters
@@ -1121,6 +1121,8 @@ def finish(prep: Prepared, wall: float) -> Result:
         An integrated run.
     wall : float
         Wall seconds of its integration (``stats.wall_time``).
+    scales : Scales, optional
+        For a case described in SI units (:attr:`Result.scales`).
 
     Returns
     -------
@@ -1173,6 +1175,7 @@ def finish(prep: Prepared, wall: float) -> Result:
             opts,
             basis=_basis_record(kernel, prep.basis),
         ),
+        scales=scales,
     )
     return _on_separation(result, opts.on_separation, prep.basis)
 
@@ -1201,9 +1204,8 @@ def _on_separation(result: Result, action: str, basis: ModeBasis | None) -> Resu
     if t0 == result.t[0]:
         keep = 1
     msg = (
-        f"the load would lift off the beam at t = {t0:.6g} (s = "
-        f"{float(result.motion.position(t0)):.4g}: the contact force changes sign); stopped "
-        "there (solver.on_separation = 'stop')"
+        f"the load would lift off the beam at {result.when(t0)}: the contact force changes "
+        "sign; stopped there (solver.on_separation = 'stop')"
     )
     if t0 == result.t[0]:  # not a lift-off along the way: the start does not press on the beam
         msg += (
@@ -1231,6 +1233,7 @@ def simulate(
     solver: SolverOptions | None = None,
     basis: ModeBasis | None = None,
     progress: bool = False,
+    scales: Scales | None = None,
     **options: Any,
 ) -> Result:
     """Integrate the equations of motion (eqs. 3.7-3.9) for a prescribed cart motion.
@@ -1255,6 +1258,10 @@ def simulate(
         Galerkin basis (default: the clamped-free modes of :func:`beamcart.cantilever`).
     progress : bool
         Show a progress bar over simulated time.
+    scales : Scales, optional
+        For a case described in SI units (``RunConfig.scales``): kept as
+        :attr:`Result.scales`, so that summaries, figures and lift-off messages also give
+        seconds and metres. The integration itself is nondimensional either way.
     **options
         Any field of :class:`SolverOptions` (``method``, ``backend``, ``rtol``, ``atol``,
         ``sample_dt``, ``max_step``, ``max_steps``), overriding ``solver``.
@@ -1276,7 +1283,7 @@ def simulate(
             system, motion, initial, t_end, controller, solver=solver, basis=basis, **options
         )
         wall = integrate_prepared(prep, progress, interrupted)
-    return finish(prep, wall)
+    return finish(prep, wall, scales)
 
 
 #: the keys a case of :func:`simulate_many` may have (the keyword arguments of :func:`simulate`)
