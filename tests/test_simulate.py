@@ -1,5 +1,6 @@
 """simulate() and its Result (SYSTEM.md sec. 4, 6)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -248,3 +249,19 @@ def test_the_last_sample_is_t_end_whatever_the_rounding_of_t_end_over_sample_dt(
                     sample_dt=dt)  # fmt: skip
     assert r.complete and r.t[-1] == t_end and r.t.size == size
     assert np.all(np.diff(r.t)[:-1] == pytest.approx(dt, rel=1e-9)) and np.diff(r.t)[-1] > 0
+
+
+def test_summary_of_a_supported_right_end_reports_the_midspan():
+    # pinned-pinned: the tip does not move; the summary gives v(1/2, t) as the response plot
+    from beamcart.params import Scales
+
+    sysm = bc.System(m=0.1, n_modes=3, boundary="pinned-pinned", load="force", gravity=1.0)
+    r = bc.simulate(sysm, bc.ConstantSpeed(T=2.0), bc.Initial(tip=0.0), sample_dt=0.01)
+    s = r.summary()
+    mid = r.deflection(0.5)
+    assert s["midspan"] == {"max_abs": float(np.max(np.abs(mid))), "final": float(mid[-1])}
+    assert s["midspan"]["max_abs"] > 1e3 * s["tip"]["max_abs"]  # the tip is a pin
+    si = dataclasses.replace(r, scales=Scales(length=2.0, time=1.0, mass=1.0)).summary()["si"]
+    assert si["midspan_m"]["max_abs"] == pytest.approx(2.0 * s["midspan"]["max_abs"], rel=1e-15)
+    cantilever = bc.simulate(bc.System(), bc.Stationary(0.9), t_end=1.0).summary()
+    assert "midspan" not in cantilever

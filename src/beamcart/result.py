@@ -36,7 +36,7 @@ from .model import (
     D_UNDER,
 )
 from .motion import Motion
-from .params import Initial, Scales, System, check_real
+from .params import Initial, Scales, System, check_real, supports
 from .version import __version__
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -749,6 +749,9 @@ class Result:
     ) -> dict[str, Any]:
         """Max and final amplitudes and the solver statistics (JSON-ready).
 
+        ``p``, ``q``, ``tip`` and ``energy``; where the right end is supported (the tip does
+        not move) also ``midspan``, the deflection at x = 1/2 (the response plot's panel).
+
         Parameters
         ----------
         outputs : Outputs, optional
@@ -776,6 +779,10 @@ class Result:
             "energy": amp(self.energy),
             "solver": self.stats.to_dict(),
         }
+        beam = ["tip"]
+        if supports(self.system.boundary)[1] != "free":  # the tip does not move: the midspan
+            out["midspan"] = amp(self.deflection(0.5, basis))
+            beam.append("midspan")
         if self.options.on_separation != "ignore":  # asked for: the lift-off intervals
             out["separations"] = [list(iv) for iv in self.separations(basis)]
         sc = self.scales
@@ -785,7 +792,7 @@ class Result:
                 "t_final_s": out["t_final"] * sc.time,
                 **{
                     f"{k}_m": {kk: v * sc.length for kk, v in out[k].items()}
-                    for k in ("p", "q", "tip")
+                    for k in ("p", "q", *beam)
                 },
                 "energy_J": {kk: v * e_j for kk, v in out["energy"].items()},
                 "scales": {"length_m": sc.length, "time_s": sc.time, "mass_kg": sc.mass},
