@@ -23,7 +23,7 @@ largest kept phase rate, the largest linear rate left to the RK4 stages -- under
 Lawson integrator not the modes' own damping, which is integrated exactly -- and the coupling at
 the initial amplitude), the number of steps and the best-of-``--repeat`` time of the compiled
 kernel (``slowflow._sf_run``: Lawson RK4 with the coefficients interpolated inside) alone, with
-the arguments ``solve`` gave it.
+the arguments ``solve`` gave it, and the full model's accepted steps.
 
 Exit status 0 when ``full / slow >= 100`` for every case.
 """
@@ -102,7 +102,9 @@ def breakdown(name: str, repeat: int, integrator: str = "lawson") -> dict[str, A
         t0 = time.perf_counter()
         run(*calls[0])
         best = min(best, time.perf_counter() - t0)
+    full = bc.simulate(cfg.plant_system, cfg.motion, cfg.initial, None, a[3], solver=cfg.solver)
     return {
+        "full_steps": float(full.stats.steps),
         "step": r.step,
         "integrator": r.integrator,
         "steps": float(r.t.size - np.unique(r.segment).size),

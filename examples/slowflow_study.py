@@ -493,15 +493,15 @@ def block_steps(r: dict[str, Any]) -> str:
     t = r["timing"]
     rows = [
         "| set | integrator | step | phase rate | linear rate | coupling rate | steps | "
-        "kernel (ms) |",
-        "|---|---|---|---|---|---|---|---|",
+        "kernel (ms) | full model's steps |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in ("set1", "set2"):
         for integ, d in t[name]["steps"].items():
             rows.append(
                 f"| {name} | {integ} | {d['step']:.3f} | {d['phase_rate']:.3f} | "
                 f"{d['linear_rate']:.3f} | {d['coupling_rate']:.3f} | {d['steps']:.0f} | "
-                f"{1e3 * d['kernel_s']:.2f} |"
+                f"{1e3 * d['kernel_s']:.2f} | {d['full_steps']:.0f} |"
             )
     return "\n".join(rows)
 

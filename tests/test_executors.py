@@ -85,3 +85,25 @@ def test_simulate_records_a_sigint_that_lands_in_a_cache_callback_and_stops_at_i
             sim._Progress(False, 1.0, seen).update(0.5)
         with pytest.raises(KeyboardInterrupt):  # elsewhere it raises at once
             handler(signal.SIGINT, sys._getframe())
+
+
+def test_deferred_interrupt_holds_a_sigint_until_the_block_ends():
+    import time
+
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with executors.deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the handler has run by now: it only recorded the signal
+            reached.append(True)
+    assert reached == [True]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    with executors.deferred_interrupt():  # no signal: nothing happens
+        pass
+    prev = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:  # an ignored signal stays ignored
+        with executors.deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+    finally:
+        signal.signal(signal.SIGINT, prev)

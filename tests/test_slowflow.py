@@ -515,3 +515,80 @@ def test_cli_slowflow_si_config_reports_si_and_refuses_a_used_out_before_any_wor
     assert main(["slowflow", str(src), "--out", str(mine)]) == 2
     assert time.perf_counter() - t0 < 1.0  # no full simulation (0.07 s warm, 35 s cold)
     assert [p.name for p in mine.iterdir()] == ["notes.txt"]
+
+
+def test_cli_slowflow_refuses_a_diverging_slow_flow_and_writes_nothing(tmp_path, capsys):
+    from beamcart.cli import main
+
+    cfg = tmp_path / "c.toml"  # negative damping: the slow flow grows without bound
+    cfg.write_text(Path("examples/set1.toml").read_text().replace("kdp = 0.0", "kdp = -0.3"))
+    out = tmp_path / "out"
+    assert main(["slowflow", str(cfg), "--out", str(out), "--no-full"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("beamcart: error: the slow flow diverged at t = ")
+    assert not any("warning" in ln for ln in err)  # said once, as the error
+    assert not out.exists()
+    # the library: the nodes end where it left the range, marked, with a warning
+    c = load_config(cfg)
+    with pytest.warns(RuntimeWarning, match="diverged"):
+        r = sf.solve(c.plant_system, c.motion, c.initial, c.bound_controller, c.t_end)
+    assert not r.complete and r.t[-1] < c.t_end and np.all(np.isfinite(r.envelope("tip")))
+
+
+def test_solve_refuses_what_its_equations_leave_out_instead_of_ignoring_it():
+    cfg = load_config("examples/set1.toml")
+    S, M, ini, C = cfg.plant_system, cfg.motion, cfg.initial, cfg.bound_controller
+    for kw, what in (
+        ({"gravity": 0.1}, "gravity"),
+        ({"p_e": 0.01}, "p_e"),
+        ({"q_e": 0.01}, "q_e"),
+        ({"load": "rigid_mass"}, "load"),
+    ):
+        with pytest.raises(ValueError, match=what):
+            sf.solve(dataclasses.replace(S, **kw), M, ini, None, 50.0)
+    with pytest.raises(ValueError, match=r"initial\.at"):
+        sf.solve(S, M, dataclasses.replace(ini, at=0.5), C, 50.0)
+    for bad in ((("set2", M, ini, C), "system"), ((S, 1.0, ini, C), "motion"),
+                ((S, M, {"tip": 1}, C), "initial"), ((S, M, ini, "x"), "controller")):  # fmt: skip
+        with pytest.raises(ValueError, match=bad[1]):
+            sf.solve(*bad[0], 50.0)
+    with pytest.raises(ValueError, match="damped_rates"):
+        sf.solve(S, M, ini, C, 50.0, damped_rates="yes")
+    # inputs that cannot finish (memory, time) are refused up front with the reason
+    with pytest.raises(ValueError, match="steps"):
+        sf.solve(S, M, ini, C, 400.0, step=1e-6)
+    with pytest.raises(ValueError, match="samples"):
+        sf.solve(S, bc.Stationary(0.9), ini, C, 1e6, coef_dt=100.0)
+    with pytest.raises(ValueError, match="coefficient grid"):
+        sf.solve(S, bc.Stationary(0.9), ini, C, 5e5, sample_dt=1.0)
+
+
+@pytest.mark.system
+def test_cli_slowflow_ctrl_c_in_the_full_simulation_stops_and_writes_nothing(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg = tmp_path / "c.toml"  # a long full simulation (~7 s) after a short slow flow
+    text = Path("examples/set1.toml").read_text().replace("t_end = 400.0", "t_end = 20000.0")
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "beamcart", "slowflow", str(cfg), "--out", str(out)],
+        env={**os.environ}, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    assert line.startswith("full simulation of"), line
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    rest = proc.stderr.read()
+    proc.wait(timeout=30)
+    assert time.perf_counter() - t0 < 3.0
+    assert proc.returncode == 1, rest
+    assert rest.strip().splitlines()[-1] == "beamcart: interrupted (nothing was written)"
+    assert "Traceback" not in rest
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]

@@ -987,17 +987,21 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     check_output_path(args.out, args.force)  # before any work
     sc = cfg.scales
     try:  # everything is computed (and checked) before anything is written
-        slow = solve(
-            cfg.plant_system,
-            cfg.motion,
-            cfg.initial,
-            cfg.bound_controller,
-            cfg.t_end,
-            band=args.band,
-            sample_dt=max(cfg.solver.sample_dt, 1e-3),
-        )
+        with warnings.catch_warnings():  # a divergence is the error below, not also a warning
+            warnings.filterwarnings("ignore", message="the slow flow diverged")
+            slow = solve(
+                cfg.plant_system,
+                cfg.motion,
+                cfg.initial,
+                cfg.bound_controller,
+                cfg.t_end,
+                band=args.band,
+                sample_dt=max(cfg.solver.sample_dt, 1e-3),
+            )
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    if not slow.complete:
+        raise RuntimeError(f"{slow.message}; nothing was written")
     t_slow = slow.wall_time
     full = None
     t_full = None
@@ -1019,6 +1023,15 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
             solver=dataclasses.replace(cfg.solver, t_end=cfg.t_end),
         )
         t_full = time.perf_counter() - t0
+        if not full.complete:  # an overlay on part of a run would be misread: nothing written
+            from .executors import INTERRUPTED_MESSAGE
+
+            if full.stats.message.startswith(INTERRUPTED_MESSAGE):
+                raise KeyboardInterrupt
+            raise RuntimeError(
+                f"the full simulation for the overlay stopped early ({full.stats.message}); "
+                "nothing was written (--no-full skips it)"
+            )
     ts = slow.sample_t
     summary: dict[str, Any] = {}
     for name in SIGNALS:

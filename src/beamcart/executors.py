@@ -31,6 +31,7 @@ __all__ = [
     "EXECUTORS",
     "INTERRUPTED_MESSAGE",
     "check_workers",
+    "deferred_interrupt",
     "deliver_interrupt",
     "interruptible",
     "run_items",
@@ -125,6 +126,41 @@ def deliver_interrupt(frame: Any) -> None:
     """
     if not _swallows(frame):
         raise KeyboardInterrupt
+
+
+@contextmanager
+def deferred_interrupt() -> Iterator[None]:
+    """Hold a SIGINT that arrives inside the block until the block ends, then deliver it.
+
+    For a short compiled call: a ``KeyboardInterrupt`` raised while numba's dispatcher boxes
+    the call's result surfaces as ``SystemError: ... returned a result with an exception
+    set``. Inside the block the signal is only recorded; at its end the handler that was in
+    place runs (Python's default raises ``KeyboardInterrupt``; an ignored signal stays
+    ignored). Outside the main thread (where handlers cannot be set) the block runs as is.
+
+    Yields
+    ------
+    None
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    prev = signal.getsignal(signal.SIGINT)
+    seen: list[Any] = []
+
+    def hold(signum: int, frame: Any) -> None:
+        seen.append(frame)
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, prev)
+    if seen:
+        if callable(prev) and prev is not signal.default_int_handler:
+            prev(signal.SIGINT, None)
+        elif prev is not signal.SIG_IGN:
+            raise KeyboardInterrupt
 
 
 def _main_sigint(signum: int, frame: Any) -> None:

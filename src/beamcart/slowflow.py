@@ -47,26 +47,30 @@ path (:func:`clear_cache`), the velocity gains entering afterwards.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import numpy as np
 from numba import njit
 
 from .basis import cantilever, mode_table
 from .control import ConstantGains, is_sampled
+from .executors import deferred_interrupt
 from .metrics import envelope as _metrics_envelope
 from .model import G_KP, G_KQ, NO_REFCOUNT, gain_pieces
 from .motion import Motion
 from .params import Initial, Scales, System, check_real
 from .piecewise import pp_table
+from .simulate import Y_LIMIT
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -76,6 +80,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "INTEGRATORS",
+    "MAX_COEF_POINTS",
+    "MAX_SAMPLES",
+    "MAX_STEPS",
     "MODE_NAMES",
     "SIGNALS",
     "TERMS_FILE",
@@ -536,6 +543,30 @@ def _check_cantilever(system: System) -> None:
         raise ValueError(
             "formulation = 'large_amplitude': the slow flow is derived from the quadratic terms "
             "of the small-slope formulations ('lagrangian', 'thesis') only"
+        )
+    # what the slow flow's equations leave out: refused rather than silently ignored
+    if system.load != "spring_mass":
+        raise ValueError(
+            f"load = {system.load!r}: the slow flow is derived for the spring-mass load only"
+        )
+    for name in ("gravity", "p_e", "q_e"):
+        if getattr(system, name) != 0.0:
+            raise ValueError(
+                f"{name} = {getattr(system, name)!r}: the slow flow is derived about the "
+                f"unloaded equilibrium ({name} = 0); use the full model (beamcart.simulate)"
+            )
+
+
+def _check_initial(initial: Initial) -> None:
+    """Refuse initial values the slow flow cannot start from (it would ignore them)."""
+    if initial.at != 1.0:
+        raise ValueError(
+            f"initial.at = {initial.at!r}: the slow flow starts from the tip value (at = 1) only"
+        )
+    if initial.static:
+        raise ValueError(
+            "initial.static = true: the slow flow is derived without gravity, so there is no "
+            "static sag to start from; use the full model (beamcart.simulate)"
         )
 
 
@@ -1527,6 +1558,14 @@ def _grid(
     return np.concatenate(times), np.concatenate(seg), np.array(ns, dtype=np.int64), np.array(hs)
 
 
+#: Most steps :func:`solve` takes (its nodes cost ~100 bytes and ~1 us each): more is refused
+#: up front with the reason.
+MAX_STEPS = 1_000_000
+#: Most samples of the rebuilt signals (``t_end / sample_dt``).
+MAX_SAMPLES = 2_000_000
+#: Most points of the coefficient grid (``t_end / coef_dt``; ~15 us each).
+MAX_COEF_POINTS = 50_000
+
 _KERNEL_ROWS: dict[tuple[bytes, int, str], tuple[np.ndarray, ...]] = {}
 
 
@@ -1585,6 +1624,28 @@ def _kernel_rows(rows: np.ndarray, nx: int, integrator: str) -> tuple[np.ndarray
     return _KERNEL_ROWS[key]
 
 
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _interrupt_at_the_end(fn: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Serve a Ctrl-C that arrives during ``fn`` when it returns (:func:`deferred_interrupt`).
+
+    :func:`solve` is bounded (:data:`MAX_STEPS`, :data:`MAX_SAMPLES`, :data:`MAX_COEF_POINTS`:
+    about a second at most) and mostly compiled code, where a ``KeyboardInterrupt`` raised
+    inside numba's dispatcher surfaces as a ``SystemError``.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        with deferred_interrupt():
+            out = fn(*args, **kwargs)
+        return out
+
+    return wrapper
+
+
+@_interrupt_at_the_end
 def solve(
     system: System,
     motion: Motion,
@@ -1625,8 +1686,8 @@ def solve(
         Default step: ``accuracy`` over the fastest rate of the slow flow (largest kept phase
         rate, damping, coupling at the initial amplitude), at most 1.
     coef_dt : float
-        Spacing of the grid on which modes and coefficients are computed (cubic splines, per
-        piece of the motion, in between).
+        Spacing of the grid on which modes and coefficients are computed (linear in between,
+        within each piece of the motion); at most :data:`MAX_COEF_POINTS` points.
     sample_dt : float
         Spacing of the rebuilt signals behind :meth:`SlowFlowResult.envelope`.
     window : float
@@ -1655,9 +1716,26 @@ def solve(
     """
     t_wall = time.perf_counter()
     initial = initial if initial is not None else Initial()
+    for name, value, kind in (
+        ("system", system, System),
+        ("motion", motion, Motion),
+        ("initial", initial, Initial),
+    ):
+        if not isinstance(value, kind):
+            raise ValueError(
+                f"{name} must be a beamcart.{kind.__name__}, not {type(value).__name__}"
+            )
+    if controller is not None and not all(hasattr(controller, k) for k in ("kdp", "kdq")):
+        raise ValueError(
+            "controller must be a ConstantGains or an InternalResonanceController, not "
+            f"{type(controller).__name__}"
+        )
+    if not isinstance(damped_rates, bool):
+        raise ValueError(f"damped_rates = {damped_rates!r} must be True or False")
+    _check_initial(initial)
     if t_end is None:
         t_end = motion.t_end if motion.t_end > 0 else 100.0
-    t_end = check_real("t_end", t_end, lo=0.0, lo_open=True, hi=1e7)
+    t_end = check_real("t_end", t_end, lo=1e-3, hi=1e7)
     band = check_real("band", band, lo=0.0, lo_open=True, hi=10.0)
     accuracy = check_real("accuracy", accuracy, lo=1e-4, hi=1.0)
     coef_dt = check_real("coef_dt", coef_dt, lo=1e-3, hi=1e4)
@@ -1665,6 +1743,17 @@ def solve(
     window = check_real("window", window, lo=0.0, lo_open=True)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator = {integrator!r} is not one of {', '.join(INTEGRATORS)}")
+    if t_end / coef_dt > MAX_COEF_POINTS:
+        raise ValueError(
+            f"t_end / coef_dt = {t_end / coef_dt:.3g} points of the coefficient grid (an "
+            f"eigenproblem each) is more than {MAX_COEF_POINTS:.0e}: raise coef_dt or shorten "
+            "t_end"
+        )
+    if t_end / sample_dt > MAX_SAMPLES:
+        raise ValueError(
+            f"t_end / sample_dt = {t_end / sample_dt:.3g} samples of the rebuilt signals is more "
+            f"than {MAX_SAMPLES:.0e}: raise sample_dt or shorten t_end"
+        )
     ctl = controller if controller is not None else ConstantGains()
     segs, tc, seg_c, path = _path_memo(system, motion, ctl, t_end, coef_dt)
     co = _coefficients_on(path, system, ctl)
@@ -1720,6 +1809,11 @@ def solve(
         rates = {}
     # RK4 steps of at most h per piece of the motion (as _grid(segs, h, 2, 1), times in the kernel)
     steps = np.array([max(1, math.ceil((b - a) / h - 1e-9)) for a, b in segs], dtype=np.int64)
+    if int(steps.sum()) > MAX_STEPS:  # refused before the memory and the time are spent
+        raise ValueError(
+            f"the slow flow needs {int(steps.sum()):.3g} steps of {h:.3g} over t_end = "
+            f"{t_end:g}, more than {MAX_STEPS:.0e}: shorten t_end or raise the step"
+        )
     t0, t1 = np.array(segs).T
     hs = (t1 - t0) / steps
     if "pieces" not in path.extra:  # each piece's interval range on the coefficient grid
@@ -1757,6 +1851,19 @@ def solve(
         t1,
         kick,
     )
+    # a slow flow that grows without bound (negative damping, say): cut where it leaves the
+    # range the full model accepts (simulate.Y_LIMIT), marked incomplete
+    complete, message = True, ""
+    big_a = ~np.isfinite(An).all(axis=1) | (np.abs(An).max(axis=1, initial=0.0) > Y_LIMIT)
+    if big_a.any():
+        k = max(int(np.argmax(big_a)), 2)
+        tn, An, thn, omn, segn = tn[:k], An[:k], thn[:k], omn[:k], segn[:k]
+        complete = False
+        message = (
+            f"the slow flow diverged at t = {tn[-1]:.6g} (a modal amplitude beyond {Y_LIMIT:g}); "
+            "cut there"
+        )
+        warnings.warn(message, RuntimeWarning, stacklevel=3)  # the caller of solve
     return SlowFlowResult(
         t=tn,
         A=An,
@@ -1770,6 +1877,8 @@ def solve(
         step=float(h),
         integrator=integrator,
         step_rates=rates,
+        complete=complete,
+        message=message,
         sample_dt=sample_dt,
         window=window,
         wall_time=time.perf_counter() - t_wall,
@@ -1856,24 +1965,31 @@ class SlowFlowResult:
         ``"linear"`` (the largest linear rate the RK4 stages see: under ``"lawson"`` not the
         modes' own), ``"coupling"`` (the quadratic terms at the initial amplitude); the step
         is ``accuracy`` over their sum, at most 1. Empty when ``step`` was given.
+    complete : bool
+        False when the slow flow diverged (an amplitude beyond ``simulate.Y_LIMIT`` or not
+        finite): the nodes end there, and ``message`` says where.
+    message : str
+        Why the result is incomplete ("" when complete).
     sample_dt, window : float
         Sample spacing of the rebuilt signals and the envelope window.
     wall_time : float
         Seconds spent in :func:`solve`.
     """
 
-    t: np.ndarray
-    A: np.ndarray
-    theta: np.ndarray
-    omega: np.ndarray
-    segment: np.ndarray
-    coef: ModalCoefficients
-    coef_segment: np.ndarray
+    t: np.ndarray = field(repr=False)
+    A: np.ndarray = field(repr=False)
+    theta: np.ndarray = field(repr=False)
+    omega: np.ndarray = field(repr=False)
+    segment: np.ndarray = field(repr=False)
+    coef: ModalCoefficients = field(repr=False)
+    coef_segment: np.ndarray = field(repr=False)
     system: System
-    rows: np.ndarray
+    rows: np.ndarray = field(repr=False)
     step: float
     integrator: str
     step_rates: dict[str, float]
+    complete: bool
+    message: str
     sample_dt: float
     window: float
     wall_time: float
@@ -2010,13 +2126,25 @@ class SlowFlowResult:
                 },
             )
         coords = {
-            "t": ("t", self.t, {"units": "1", "long_name": "nondimensional time t / tau (nodes)"}),
+            "t": (
+                "t",
+                self.t,
+                {
+                    "units": "1",
+                    "long_name": "nondimensional time t / tau (integration nodes; a boundary "
+                    "between pieces of the motion appears twice, before and after p's jump)",
+                },
+            ),
             "t_sample": (
                 "t_sample",
                 ts,
                 {"units": "1", "long_name": "nondimensional time t / tau (samples)"},
             ),
-            "mode": ("mode", list(MODE_NAMES)),
+            "mode": (
+                "mode",
+                list(MODE_NAMES),
+                {"long_name": "resonant mode of the frozen-state linear system"},
+            ),
         }
         if scales is not None:  # an SI case: the times in seconds alongside, on the same axes
             for name, tt in (("time", self.t), ("time_sample", ts)):
@@ -2029,6 +2157,8 @@ class SlowFlowResult:
         attrs = {
             **{f"system_{k}": v for k, v in self.system.to_dict().items()},
             "step": self.step,
+            "integrator": self.integrator,
+            "complete": int(self.complete),
             "window": self.window,
             "wall_time": self.wall_time,
             "model": "first-order multiple scales (beamcart.slowflow)",
