@@ -592,3 +592,16 @@ def test_cli_slowflow_ctrl_c_in_the_full_simulation_stops_and_writes_nothing(tmp
     assert rest.strip().splitlines()[-1] == "beamcart: interrupted (nothing was written)"
     assert "Traceback" not in rest
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]
+
+
+def test_cli_slowflow_warns_where_first_order_misses_the_full_model(tmp_path, capsys):
+    # examples/nonresonant.toml is far from Omega_1 ~ 2 Omega_3: p's response there is the
+    # non-resonant forced part, which first order omits (measured 83 % of p's peak)
+    from beamcart.cli import main
+
+    out = tmp_path / "out"
+    assert main(["slowflow", "examples/nonresonant.toml", "--out", str(out), "--no-plot"]) == 0
+    err = capsys.readouterr().err
+    assert "beamcart: warning: the slow flow's p envelope differs from the full model's" in err
+    rec = json.loads((out / "slowflow.json").read_text())
+    assert rec["envelopes"]["p"]["max_error_over_peak"] > 0.2

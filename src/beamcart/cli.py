@@ -1047,6 +1047,15 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
             rec["full_peak"] = float(np.max(ef))
             rec["full_final"] = float(ef[-1])
             rec["max_error_over_peak"] = float(np.max(np.abs(ef - esf)) / max(np.max(ef), 1e-300))
+            if rec["max_error_over_peak"] > 0.2:  # said, not only stored
+                warnings.warn(
+                    f"the slow flow's {name} envelope differs from the full model's by "
+                    f"{100 * rec['max_error_over_peak']:.0f} % of its peak: first order keeps "
+                    "only the near-resonant coupling (a case far from Omega_1 ~ 2 Omega_3, or "
+                    "at a large amplitude, is outside it; docs/slowflow.md)",
+                    RuntimeWarning,
+                    stacklevel=1,
+                )
         summary[name] = rec
     record = {
         "beamcart_version": __version__,
