@@ -1950,7 +1950,8 @@ class SlowFlowResult:
     segment : numpy.ndarray
         Piece of the motion each node belongs to.
     coef : ModalCoefficients
-        Modes and coefficients on the coefficient grid.
+        Modes and coefficients on the coefficient grid. Its arrays are shared with the memo of
+        :func:`solve` (per tuning and path): treat them as read-only, or copy them first.
     coef_segment : numpy.ndarray
         Piece of the motion of each coefficient-grid point.
     system : System
