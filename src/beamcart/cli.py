@@ -69,6 +69,12 @@ def _load(path: str) -> Any:
         raise UsageError(str(exc)) from None
 
 
+def _t_end_text(cfg: Any) -> str:
+    """``t_end`` for a progress line: nondimensional, and in seconds for an SI config."""
+    sc = cfg.scales
+    return f"{cfg.t_end:g}" + ("" if sc is None else f" = {sc.time_to_si(cfg.t_end):.4g} s")
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .version import __version__
 
@@ -93,11 +99,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     out = OutputDir(args.out, args.force)
     try:
-        sc = cfg.scales
-        t_si = "" if sc is None else f" = {sc.time_to_si(cfg.t_end):.4g} s"
         _log(
             args,
-            f"running {args.config} (t_end = {cfg.t_end:g}{t_si}, {cfg.solver.method}, "
+            f"running {args.config} (t_end = {_t_end_text(cfg)}, {cfg.solver.method}, "
             f"{cfg.solver.backend} backend)",
         )
         t0 = time.perf_counter()
@@ -1008,11 +1012,7 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     if not args.no_full:
         from .simulate import simulate
 
-        t_si = "" if sc is None else f" = {sc.time_to_si(cfg.t_end):.4g} s"
-        _log(
-            args,
-            f"full simulation of {args.config} (t_end = {cfg.t_end:g}{t_si}) for the overlay",
-        )
+        _log(args, f"full simulation of {args.config} (t_end = {_t_end_text(cfg)}) for the overlay")
         t0 = time.perf_counter()
         full = simulate(
             cfg.plant_system,

@@ -33,6 +33,7 @@ __all__ = [
     "check_workers",
     "deferred_interrupt",
     "deliver_interrupt",
+    "forward_interrupt",
     "interruptible",
     "run_items",
     "stop_requested",
@@ -128,6 +129,30 @@ def deliver_interrupt(frame: Any) -> None:
         raise KeyboardInterrupt
 
 
+def forward_interrupt(prev: Any, frame: Any) -> None:
+    """Hand a SIGINT to ``prev``, the handler that was installed before one's own.
+
+    A Python handler other than the default is called; Python's default (or ``SIG_DFL``)
+    raises ``KeyboardInterrupt`` (:func:`deliver_interrupt`); an ignored signal stays ignored.
+
+    Parameters
+    ----------
+    prev : callable, int or None
+        The previous handler, as :func:`signal.getsignal` returned it.
+    frame : frame or None
+        The frame the signal interrupted (``None``: deliver it now, wherever that is).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Where Python's default handler would.
+    """
+    if callable(prev) and prev is not signal.default_int_handler:
+        prev(signal.SIGINT, frame)
+    elif prev is not signal.SIG_IGN:
+        deliver_interrupt(frame)
+
+
 @contextmanager
 def deferred_interrupt() -> Iterator[None]:
     """Hold a SIGINT that arrives inside the block until the block ends, then deliver it.
@@ -135,32 +160,19 @@ def deferred_interrupt() -> Iterator[None]:
     For a short compiled call: a ``KeyboardInterrupt`` raised while numba's dispatcher boxes
     the call's result surfaces as ``SystemError: ... returned a result with an exception
     set``. Inside the block the signal is only recorded; at its end the handler that was in
-    place runs (Python's default raises ``KeyboardInterrupt``; an ignored signal stays
-    ignored). Outside the main thread (where handlers cannot be set) the block runs as is.
+    place gets it (:func:`forward_interrupt`). Outside the main thread (where handlers cannot
+    be set) the block runs as is.
 
     Yields
     ------
     None
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    prev = signal.getsignal(signal.SIGINT)
+    prev = signal.getsignal(signal.SIGINT) if _in_main_thread() else None
     seen: list[Any] = []
-
-    def hold(signum: int, frame: Any) -> None:
-        seen.append(frame)
-
-    signal.signal(signal.SIGINT, hold)
-    try:
+    with _sigint(lambda signum, frame: seen.append(frame)):
         yield
-    finally:
-        signal.signal(signal.SIGINT, prev)
     if seen:
-        if callable(prev) and prev is not signal.default_int_handler:
-            prev(signal.SIGINT, None)
-        elif prev is not signal.SIG_IGN:
-            raise KeyboardInterrupt
+        forward_interrupt(prev, None)
 
 
 def _main_sigint(signum: int, frame: Any) -> None:

@@ -35,7 +35,7 @@ from .control import (
     check_effective_stiffness,
     is_sampled,
 )
-from .executors import INTERRUPTED_MESSAGE, deliver_interrupt
+from .executors import INTERRUPTED_MESSAGE, forward_interrupt
 from .integrate import (
     C_BUDGET,
     LANE_FIELDS,
@@ -1056,10 +1056,7 @@ def _sigint_seen() -> Iterator[threading.Event]:
 
     def handler(signum: int, frame: Any) -> None:
         seen.set()
-        if callable(prev) and prev is not signal.default_int_handler:
-            prev(signum, frame)
-        else:  # Python's default (or SIG_DFL): raise, unless numba's compiler would swallow it
-            deliver_interrupt(frame)
+        forward_interrupt(prev, frame)  # Python's default raises, except in llvmlite's callbacks
 
     signal.signal(signal.SIGINT, handler)
     try:

@@ -1821,15 +1821,16 @@ def solve(
         hi = np.searchsorted(seg_c, np.arange(len(segs)), side="right") - 1
         path.extra["pieces"] = (lo, hi, np.maximum(lo, hi - 1))
     c_lo, c_hi, c_top = path.extra["pieces"]
-    if damped_rates or "kick" not in path.extra:  # p's amplitude jump where a piece starts
+    # p's amplitude jump where a piece starts; without damped_rates (kappa = 0) the path's alone
+    kick = None if damped_rates else path.extra.get("kick")
+    if kick is None:
         kick = np.zeros(len(segs), dtype=complex)
         for j in range(1, len(segs)):
             du = -math.sqrt(system.m) * (co.p_static[c_lo[j]] - co.p_static[c_hi[j - 1]])
             lam = 1j * co.omega[c_lo[j], 0] + kappa[c_lo[j], 0]
             kick[j] = _from_state(du, 0.0, lam)
-        if not damped_rates:  # kappa = 0: the path's alone
+        if not damped_rates:
             path.extra["kick"] = kick
-    kick = path.extra["kick"] if not damped_rates else kick
     # the coefficients vary on the scale of the motion: linear in between the coefficient grid
     # (its error in theta is -(dt^2/12) times the change of Omega' over the run)
     tn, An, thn, omn, segn = _sf_run(
