@@ -259,6 +259,16 @@ def run_scaling() -> dict[str, Any]:
                 slow = sf.solve(c["system"], c["motion"], ini, c["controller"], c["t_end"], **kw)
                 diffs[v][tip] = _env_diff(full, slow)
         a0 = SCALING_TIPS[0]
+        # the full model's own error at the linear limit (rtol 1e-10 against 1e-12): the floor
+        # below which an amplitude-dependent part of tip or q is not a measurement
+        ini = dataclasses.replace(c["initial"], tip=a0, p=0.0, q=0.0)
+        ref = dataclasses.replace(c["solver"], rtol=1e-12, atol=1e-12 * a0)
+        exact = bc.simulate(c["system"], c["motion"], ini, None, c["controller"], solver=ref)
+        out.setdefault("noise", {})[name] = {}
+        for sig in ("tip", "q"):
+            e12 = envelope(exact.t, getattr(exact, sig))
+            e10 = diffs["default"][a0][sig][0]
+            out["noise"][name][sig] = float(np.max(np.abs(e10 - e12)) / np.max(e12))
         for v in variants:
             for tip in SCALING_TIPS:
                 rec: dict[str, Any] = {"set": name, "variant": v, "tip": tip}
@@ -531,11 +541,26 @@ def block_timing(r: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+#: where the growth of the amplitude-dependent part is measured (its exponent): Set 2's part at
+#: 1e-3 is within the full model's own error (``scaling.noise``)
+SLOPE_TIPS = (3e-3, 1e-2)
+#: an amplitude-dependent part within this factor of the full model's own error is flagged
+NOISE_FACTOR = 3.0
+
+
 def _slope(r: dict[str, Any], name: str, variant: str, sig: str) -> float:
+    """Exponent of the amplitude-dependent part between :data:`SLOPE_TIPS`."""
     by = {
         x["tip"]: x for x in r["scaling"]["cases"] if x["set"] == name and x["variant"] == variant
     }
-    return float(np.log10(by[1e-2][f"amp_{sig}"] / by[1e-3][f"amp_{sig}"]))
+    lo, hi = SLOPE_TIPS
+    return float(np.log(by[hi][f"amp_{sig}"] / by[lo][f"amp_{sig}"]) / np.log(hi / lo))
+
+
+def _at_noise(r: dict[str, Any], x: dict[str, Any], sig: str) -> bool:
+    """Whether the amplitude-dependent part of ``sig`` in case ``x`` is within the noise."""
+    floor = r["scaling"]["noise"][x["set"]].get(sig)
+    return floor is not None and x[f"amp_{sig}"] < NOISE_FACTOR * floor
 
 
 def block_scaling(r: dict[str, Any]) -> str:
@@ -555,17 +580,35 @@ def block_scaling(r: dict[str, Any]) -> str:
             amp = "(linear limit)"
             amps = f"{amp} | - | - |"
         else:
-            amps = " | ".join(f"{x[f'amp_{g}']:.1e}" for g in sf.SIGNALS) + " |"
+            amps = (
+                " | ".join(
+                    f"{x[f'amp_{g}']:.1e}" + (" *" if _at_noise(r, x, g) else "")
+                    for g in sf.SIGNALS
+                )
+                + " |"
+            )
         rows.append(
             f"| {x['set']} | {label[x['variant']]} | {x['tip']:g} | "
             + " | ".join(_pct(x[f"err_{g}"]) for g in sf.SIGNALS)
             + f" | {amps}"
         )
+    noise = sc["noise"]
     rows.append("")
     rows.append(
-        "Growth of the amplitude-dependent part from tip 1e-3 to 1e-2 (log10 of the ratio; first "
-        "order bounds the part by O(a), a slope of at least 1 where it stands above the "
-        "comparison's noise), tight numerics: "
+        f"\\* within {NOISE_FACTOR:g} x the full model's own error at the linear limit (rtol 1e-10 "
+        "against 1e-12; "
+        + "; ".join(
+            f"{name} tip {noise[name]['tip']:.1e}, q {noise[name]['q']:.1e}"
+            for name in ("set1", "set2")
+        )
+        + "): not a measurement."
+    )
+    rows.append("")
+    lo, hi = SLOPE_TIPS
+    rows.append(
+        f"Growth of the amplitude-dependent part from tip {lo:g} to {hi:g} (its exponent, "
+        "log(ratio) / log(tip ratio); first order bounds the part by O(a), an exponent of at "
+        "least 1), tight numerics: "
         + "; ".join(
             f"{name} " + ", ".join(f"{g} {_slope(r, name, 'tight', g):.2f}" for g in sf.SIGNALS)
             for name in ("set1", "set2")

@@ -114,8 +114,15 @@ def test_the_stored_error_decomposition_supports_the_claims_of_the_page():
         assert c2[1e-3][k] < 0.01 and c2[1e-3][k] < t2[1e-3][k], k
     for tip in (1e-3, 3e-3, 1e-2):  # the amplitude parts of tip and q are tiny there ...
         assert t2[tip]["amp_tip"] < 1e-5 and t2[tip]["amp_q"] < 1e-5, tip
-    for k in ("amp_tip", "amp_q"):  # ... and, with a fixed step, grow at least as O(a)
-        assert np.log10(t2[1e-2][k] / t2[1e-3][k]) > 1.0, k
+    noise = r["scaling"]["noise"]
+    for k in ("tip", "q"):
+        # ... at 1e-3 within the full model's own error (the page marks them), above it from
+        # 3e-3 on, where, with a fixed step, they grow at least as O(a) (exponent > 1)
+        assert t2[1e-3][f"amp_{k}"] < st.NOISE_FACTOR * noise["set2"][k], k
+        assert t2[3e-3][f"amp_{k}"] > st.NOISE_FACTOR * noise["set2"][k], k
+        assert st._slope(r, "set2", "tight", k) > 1.0, k
+        # Set 1's parts, whose growth the test above reads from 1e-3, stand far above it
+        assert t1[1e-3][f"amp_{k}"] > 100 * noise["set1"][k], k
     kd = {(x["kdp"], x["kdq"], x["variant"]): x for x in r["scaling"]["kd"]}
     # K_dp alone costs p (the phase of the free oscillation after the acceleration jumps),
     # K_dq alone costs tip and q (the damping coupling of the pair outside the 0.25 band)
