@@ -16,8 +16,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from beamcart.animate import animate
-from beamcart.config import load_config
+from beamcart.io.config import load_config
+from beamcart.viz.animate import animate
 
 ROOT = Path(__file__).resolve().parents[1]
 

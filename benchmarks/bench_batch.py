@@ -30,7 +30,8 @@ import numpy as np
 from numba import njit
 
 import beamcart as bc
-from beamcart.integrate import (
+from beamcart.model.kernel import KernelData, Workspace
+from beamcart.solvers.integrate import (
     RUN_PAUSED,
     TABLEAUX,
     LoopOptions,
@@ -39,8 +40,7 @@ from beamcart.integrate import (
     rk_run,
     rk_run_many,
 )
-from beamcart.model import KernelData, Workspace
-from beamcart.simulate import H_FLOOR_REL, Y_LIMIT, finish, integrate_prepared, prepare
+from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT, finish, integrate_prepared, prepare
 
 
 def cases(n: int) -> list[dict]:

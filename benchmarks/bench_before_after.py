@@ -41,7 +41,7 @@ def worker(repeat: int, tip_file: str | None) -> dict:
     import numba
 
     import beamcart as bc
-    from beamcart.model import make_kernel, rhs_arrays
+    from beamcart.model.kernel import make_kernel, rhs_arrays
 
     system = bc.System(m=1.0, omega_p=24.0, omega_q=20.0)
     motion = bc.Trapezoid()
@@ -63,7 +63,7 @@ def worker(repeat: int, tip_file: str | None) -> dict:
     cold, r = run()  # compile or cache load, and the gain schedule's tuning
     cpus = [run()[0] for _ in range(repeat)]
 
-    from beamcart.integrate import rk_run
+    from beamcart.solvers.integrate import rk_run
 
     # the RHS compiled as that version's rk_run compiles it (with or without reference counts)
     nrt = rk_run.targetoptions.get("_nrt", True)

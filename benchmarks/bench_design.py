@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 
 import beamcart as bc
-from beamcart.config import load_config
-from beamcart.design import optimize_gains
+from beamcart.analysis.design import optimize_gains
+from beamcart.io.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_S = 120.0

@@ -21,8 +21,8 @@ import numba
 import numpy as np
 
 import beamcart as bc
-from beamcart.exact import beam_terms, kinematics, scratch_size
-from beamcart.model import N_PAR, _cholesky_solve, frame_arrays, make_kernel, rhs_call
+from beamcart.model.exact import beam_terms, kinematics, scratch_size
+from beamcart.model.kernel import N_PAR, _cholesky_solve, frame_arrays, make_kernel, rhs_call
 
 
 @numba.njit

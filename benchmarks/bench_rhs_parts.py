@@ -18,9 +18,9 @@ import numba
 import numpy as np
 
 import beamcart as bc
-from beamcart.basis import mode_eval
-from beamcart.model import N_PAR, make_kernel, rhs_arrays
-from beamcart.piecewise import pp_eval
+from beamcart.model.basis import mode_eval
+from beamcart.model.kernel import N_PAR, make_kernel, rhs_arrays
+from beamcart.model.piecewise import pp_eval
 
 
 def make(part: int):

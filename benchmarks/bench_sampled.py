@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 import beamcart as bc
-from beamcart.config import load_config
-from beamcart.piecewise import pp_table
-from beamcart.response import DEFAULT_SENSORS, ResponseTunedController
+from beamcart.control.response import DEFAULT_SENSORS, ResponseTunedController
+from beamcart.io.config import load_config
+from beamcart.model.piecewise import pp_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,8 +105,8 @@ def call_costs(cfg: Any, n: int = 20000) -> dict[str, float]:
     ``rk_sampled``. ``rk_sampled_resume``: one resumption of the compiled generator on an
     empty segment (it still sets the gains, restarts the derivative and measures).
     """
-    from beamcart.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run, rk_sampled
-    from beamcart.simulate import prepare
+    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run, rk_sampled
+    from beamcart.solvers.simulate import prepare
 
     ctl = ScheduleSampler(*cfg.controller.schedule(cfg.system, cfg.motion, cfg.t_end), 0.3, 0.3,
                           0.05)  # fmt: skip
@@ -145,8 +145,8 @@ def split_costs(cfg: Any, repeat: int = 5) -> dict[str, float]:
     ``Measurement``, no controller call): the steps, restarts and measurements. The difference
     to ``b_integrate`` is the per-sample Python of ``simulate``'s loop and the controller.
     """
-    from beamcart.integrate import TABLEAUX, LoopOptions, LoopWork, rk_sampled
-    from beamcart.simulate import H_FLOOR_REL, Y_LIMIT, integrate_prepared, prepare
+    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_sampled
+    from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT, integrate_prepared, prepare
 
     irc = cfg.controller
     sampler = ScheduleSampler(*irc.schedule(cfg.system, cfg.motion, cfg.t_end), irc.kdp, irc.kdq,

@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from numpy_model import NumpyModel
 
 import beamcart as bc
-from beamcart.model import make_kernel
-from beamcart.piecewise import pp_table
+from beamcart.model.kernel import make_kernel
+from beamcart.model.piecewise import pp_table
 
 
 def _cpu(fun):
@@ -119,14 +119,14 @@ def main(argv=None) -> int:
     # the same again: the gain schedule's tuning targets now come from the cache
     _, rows["c_fast_cached_schedule"] = run_fast()
     # compiled RHS alone, no integrator: cost per call in a tight compiled loop
-    from beamcart.model import rhs_arrays
+    from beamcart.model.kernel import rhs_arrays
 
     y = y0.copy()
     dy = np.empty_like(y)
     reps = 200_000
     import numba
 
-    from beamcart.integrate import rk_run
+    from beamcart.solvers.integrate import rk_run
 
     @numba.njit(cache=False, _nrt=rk_run.targetoptions.get("_nrt", True))  # as rk_run compiles it
     def loop(reps, y, dy, data, work):

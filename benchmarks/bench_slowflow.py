@@ -39,8 +39,8 @@ from pathlib import Path
 from typing import Any
 
 import beamcart as bc
-from beamcart import slowflow as sf
-from beamcart.config import load_config
+from beamcart.analysis import slowflow as sf
+from beamcart.io.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL = 100.0

@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from beamcart.sweep import Sweep, run_sweep
+from beamcart.io.sweep import Sweep, run_sweep
 
 BASE = {
     "system": {"m": 1.0, "omega_p": 24.0, "omega_q": 20.0},

@@ -29,8 +29,8 @@ VARIANTS = {"default": {}, "rk4": {"integrator": "rk4"}, "damped_rates": {"dampe
 
 def worker(out: str) -> None:
     """Run in a worker process: solve every case and save the arrays to ``out`` (``.npz``)."""
-    from beamcart import slowflow as sf
-    from beamcart.config import load_config
+    from beamcart.analysis import slowflow as sf
+    from beamcart.io.config import load_config
 
     has_integrator = "integrator" in inspect.signature(sf.solve).parameters
     arrays = {}

@@ -294,7 +294,7 @@ def crane() -> dict[str, Any]:
     5 w L^4 / (384 E I)`` and moment ``P L / 4 + w L^2 / 8`` with the payload's weight P at
     midspan and the girder's own weight w per metre.
     """
-    from beamcart.config import load_config
+    from beamcart.io.config import load_config
 
     cfg = load_config(CRANE)
     r = cfg.simulate()

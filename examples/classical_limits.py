@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 
 import beamcart as bc
-from beamcart.design import minimize
-from beamcart.linear import frequency_response, state_space
-from beamcart.references import (
+from beamcart.analysis.design import minimize
+from beamcart.analysis.references import (
     den_hartog_fixed_points,
     den_hartog_tuning,
     hinf_optimum,
     max_damping_tuning,
 )
+from beamcart.model.linear import frequency_response, state_space
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import docblocks  # the scripts next to this one

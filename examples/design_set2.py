@@ -27,8 +27,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from beamcart.config import load_config
-from beamcart.design import GainDesign, optimize_gains
+from beamcart.analysis.design import GainDesign, optimize_gains
+from beamcart.io.config import load_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import docblocks  # the scripts next to this one

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 import beamcart as bc
-from beamcart import metrics
-from beamcart.linear import frequencies
-from beamcart.reproduce import Settings
+from beamcart.analysis import metrics
+from beamcart.apps.reproduce import Settings
+from beamcart.model.linear import frequencies
 
 #: (omega_p, omega_q): the reproduction's control first, then the alternatives.
 CHOICES = ((24.0, 20.0), (30.0, 25.0), (10.0, 12.0), (40.0, 10.0), (12.0, 8.0))

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 import beamcart as bc
-from beamcart.estimate import DFTPeak, NotchFilter, SineFit, crb_frequency, track
-from beamcart.linear import frequencies
-from beamcart.sensors import Sensors
+from beamcart.control.estimate import DFTPeak, NotchFilter, SineFit, crb_frequency, track
+from beamcart.control.sensors import Sensors
+from beamcart.model.linear import frequencies
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import docblocks  # the scripts next to this one
@@ -247,7 +247,7 @@ def noisy_simulation() -> str:
 
 def aliasing() -> str:
     """Tip content of each beam mode in the Set 2 run and where sampling at DT folds it."""
-    from beamcart.basis import cantilever
+    from beamcart.model.basis import cantilever
 
     res, _ = _set2()
     b = cantilever(res.n_modes)

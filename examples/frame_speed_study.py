@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 import beamcart as bc
-from beamcart.config import load_config
-from beamcart.metrics import settling_time, vibration_energy, vibration_energy_parts
+from beamcart.analysis.metrics import settling_time, vibration_energy, vibration_energy_parts
+from beamcart.io.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))

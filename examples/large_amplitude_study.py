@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import beamcart as bc
-from beamcart.config import load_config
+from beamcart.io.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from beamcart.config import dump_toml, load_config, read_toml
+from beamcart.io.config import dump_toml, load_config, read_toml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import docblocks  # the scripts next to this one
@@ -135,8 +135,8 @@ def run_sweep(executor: str, workers: int, out: Path) -> tuple[list[dict[str, An
     """Run the spec on the sweep engine; return one compact row per run."""
     import csv
 
-    from beamcart.sweep import load_sweep
-    from beamcart.sweep import run_sweep as run
+    from beamcart.io.sweep import load_sweep
+    from beamcart.io.sweep import run_sweep as run
 
     sweep = load_sweep(SPEC)
     info = run(sweep, out, executor=executor, workers=workers, progress=True)
@@ -175,14 +175,14 @@ def run_sweep(executor: str, workers: int, out: Path) -> tuple[list[dict[str, An
 def direct_runs() -> dict[str, Any]:
     """Noise-free response-tuned runs with their correction trace, at two gates."""
     import beamcart as bc
-    from beamcart import metrics
-    from beamcart.response import ResponseTunedController
+    from beamcart.analysis import metrics
+    from beamcart.control.response import ResponseTunedController
 
     cfg = load_config(ROOT / "examples" / "set2.toml")
     nominal = cfg.system
     out: dict[str, Any] = {"gates": list(GATES), "trace_times": list(TRACE_TIMES), "runs": []}
     # the fastest change of the model-tuned schedule (K_p, K_q per unit time), for gain_rate
-    from beamcart.piecewise import pp_table
+    from beamcart.model.piecewise import pp_table
 
     irc = bc.InternalResonanceController(kdp=0.3, kdq=0.3)
     br, co = irc.schedule(nominal, cfg.motion, cfg.t_end)

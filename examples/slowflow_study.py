@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 
 import beamcart as bc
-from beamcart import slowflow as sf
-from beamcart.config import load_config
-from beamcart.design import evaluate, minimize
-from beamcart.metrics import envelope
-from beamcart.tuning import tune
+from beamcart.analysis import slowflow as sf
+from beamcart.analysis.design import evaluate, minimize
+from beamcart.analysis.metrics import envelope
+from beamcart.control.tuning import tune
+from beamcart.io.config import load_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import docblocks  # the scripts next to this one

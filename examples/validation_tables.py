@@ -28,17 +28,17 @@ from typing import Any
 import numpy as np
 
 import beamcart as bc
-from beamcart import metrics
-from beamcart.basis import cantilever
-from beamcart.linear import frequencies
-from beamcart.metrics import envelope, envelope_at, settling_time
-from beamcart.references import (
+from beamcart.analysis import metrics
+from beamcart.analysis.metrics import envelope, envelope_at, settling_time
+from beamcart.analysis.references import (
     exact_point_mass_frequencies,
     exact_tip_spring_mass_frequencies,
     galerkin_point_mass_frequencies,
 )
-from beamcart.reproduce import Settings, chapter3, run_cases, suppression_summary
-from beamcart.tuning import tune
+from beamcart.apps.reproduce import Settings, chapter3, run_cases, suppression_summary
+from beamcart.control.tuning import tune
+from beamcart.model.basis import cantilever
+from beamcart.model.linear import frequencies
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import detuned_alternatives  # the scripts next to this one
@@ -492,7 +492,7 @@ def _about(count: int) -> str:
 
 def seams_table() -> str:
     """The plug-in points of issue #9 measured: each against the path it generalises."""
-    from beamcart.basis import tabulate
+    from beamcart.model.basis import tabulate
 
     rows = ["| seam | check | measured |", "|---|---|---|"]
     b16 = bc.cantilever(16)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from beamcart.model import power_parts
-from beamcart.motion import Tabulated
+from beamcart.model.kernel import power_parts
+from beamcart.model.motion import Tabulated
 
 
 def moving_profile() -> Tabulated:

@@ -11,8 +11,8 @@ import pytest
 from _browser import browser
 
 from beamcart import ConstantGains, Initial, System, Trapezoid, simulate
-from beamcart.animate import Scene, animate, auto_exaggeration, frame_times, is_beamcart_movie
-from beamcart.cli import main
+from beamcart.apps.cli import main
+from beamcart.viz.animate import Scene, animate, auto_exaggeration, frame_times, is_beamcart_movie
 
 # clamped-free wavenumbers k_i (roots of cos k cosh k = -1), /work/shared/design/SYSTEM.md sec. 2
 K = np.array([1.875104069, 4.694091133, 7.854757438, 10.995540735])
@@ -106,7 +106,7 @@ def test_a_result_of_another_basis_is_refused(run):
         n = 4
 
         def eval(self, x, derivative=0):
-            from beamcart.basis import cantilever
+            from beamcart.model.basis import cantilever
 
             return -cantilever(4).eval(x, derivative)
 
@@ -196,7 +196,7 @@ def report(tmp_path_factory):
 
 @pytest.mark.system
 def test_report_embeds_the_animations_and_owns_them(report):
-    from beamcart.fileio import foreign_entries
+    from beamcart.core.fileio import foreign_entries
 
     s = json.loads((report / "summary.json").read_text())
     assert set(s["animations"]) == {"set1", "set2", "set2_detuned"}

@@ -1,28 +1,53 @@
-"""The import graph: no cycles, no upward imports, no private names across modules (issue #9).
+"""The import graph: layers, no cycles, no upward imports, no private names across modules.
 
-The pipeline order is read from ``docs/architecture.md`` (the one place it is written): every
-module of ``src/beamcart`` appears there once, and a module may import only modules listed above
-it. Imports under ``if TYPE_CHECKING:`` are type hints, not dependencies, and are not counted.
+Issues #9 and #22. The order is read from ``docs/architecture.md`` (the one place it is
+written): the subpackages in layer order, and inside each its modules in order. Every module of
+``src/beamcart`` appears there once. A module may import any module of a lower layer and the
+modules listed above it in its own subpackage; a subpackage's ``__init__`` may import its own
+modules. Imports under ``if TYPE_CHECKING:`` are type hints, not dependencies, and are not
+counted; imports inside functions are counted (a call-time import is still a dependency).
+
+The checker runs on the real tree and on a temporary copy with a deliberately bad import, so
+that a checker that found nothing would fail here.
 """
 
 from __future__ import annotations
 
 import ast
 import re
+import shutil
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "src" / "beamcart"
+DOC = ROOT / "docs" / "architecture.md"
+#: Files of the package root that sit outside the layers: the public names, ``python -m`` and
+#: the old-name import hook.
+OUTSIDE = ("__init__", "__main__", "_moved")
 
 
-def _order() -> list[str]:
-    text = (ROOT / "docs" / "architecture.md").read_text()
-    block = text.split("<!-- pipeline-order -->")[1].split("<!-- /pipeline-order -->")[0]
-    return re.findall(r"^\s*\d+\.\s+`(\w+)\.py`", block, flags=re.M)
+def layout(doc: str) -> list[tuple[str, list[str]]]:
+    """[(subpackage, [module, ...]), ...] in layer order, from the documented block."""
+    block = doc.split("<!-- pipeline-order -->")[1].split("<!-- /pipeline-order -->")[0]
+    out: list[tuple[str, list[str]]] = []
+    for line in block.splitlines():
+        top = re.match(r"^\d+\.\s+`(\w+)/`", line)
+        sub = re.match(r"^\s+\d+\.\s+`(\w+)\.py`", line)
+        if top:
+            out.append((top.group(1), []))
+        elif sub:
+            out[-1][1].append(sub.group(1))
+    return out
 
 
-def _imports(path: Path) -> list[tuple[str, list[str]]]:
-    """(module, imported names) for every relative import outside TYPE_CHECKING blocks."""
+def imports(path: Path, pkg: str) -> list[tuple[str, str, list[str]]]:
+    """(subpackage, module, imported names) of every beamcart import outside TYPE_CHECKING.
+
+    ``module`` is ``"__init__"`` where the import names the subpackage itself (its re-exports).
+    ``pkg`` is the subpackage of ``path`` (``""`` for the package root).
+    """
     tree = ast.parse(path.read_text())
     skip: set[int] = set()
     for node in ast.walk(tree):
@@ -31,56 +56,121 @@ def _imports(path: Path) -> list[tuple[str, list[str]]]:
                 skip.add(id(sub))
     out = []
     for node in ast.walk(tree):
-        if id(node) in skip:
+        if id(node) in skip or not isinstance(node, ast.ImportFrom):
             continue
-        if isinstance(node, ast.ImportFrom) and node.level == 1:
-            names = [a.name for a in node.names]
-            if node.module is None:  # from . import a, b
-                out += [(n, []) for n in names]
-            else:
-                out.append((node.module.split(".")[0], names))
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("beamcart"):
-            mod = (node.module or "").split(".")
-            out.append((mod[1] if len(mod) > 1 else "__init__", [a.name for a in node.names]))
+        names = [a.name for a in node.names]
+        if node.level == 0:
+            if not (node.module or "").startswith("beamcart"):
+                continue
+            parts = (node.module or "").split(".")[1:]
+        else:
+            base = [pkg] if pkg and node.level == 1 else []
+            parts = [*base, *(node.module.split(".") if node.module else [])]
+        if len(parts) >= 2:
+            out.append((parts[0], parts[1], names))
+        elif len(parts) == 1:
+            # `from ..analysis import metrics` (modules) or `from ..model import X` (re-exports)
+            mods = {p.stem for p in (path.parents[1] / parts[0]).glob("*.py")} if pkg else set()
+            if not pkg:
+                mods = {p.stem for p in (path.parent / parts[0]).glob("*.py")}
+            for n in names:
+                out.append((parts[0], n if n in mods else "__init__", [] if n in mods else [n]))
+        else:  # `from . import x` at the package root
+            out += [(n, "__init__", []) for n in names]
     return out
 
 
-def _modules() -> list[str]:
-    # __main__ (`python -m beamcart`) is the command line's entry point: it imports the CLI only
-    return sorted(p.stem for p in PKG.glob("*.py") if p.stem not in ("__init__", "__main__"))
+def modules(pkg_dir: Path) -> dict[str, list[str]]:
+    """Subpackage -> its modules (``__init__`` excluded), as found on disk."""
+    return {
+        d.name: sorted(p.stem for p in d.glob("*.py") if p.stem != "__init__")
+        for d in sorted(pkg_dir.iterdir())
+        if d.is_dir() and (d / "__init__.py").exists()
+    }
 
 
-def test_every_module_is_in_the_documented_order_once():
-    order = _order()
-    assert len(order) == len(set(order)), "a module is listed twice in docs/architecture.md"
-    assert sorted(order) == _modules()
-
-
-def test_no_upward_imports_and_no_cycles():
-    rank = {m: i for i, m in enumerate(_order())}
+def violations(pkg_dir: Path, doc: str) -> list[str]:
+    """Everything the layering rule forbids, as readable lines (empty: the tree is sound)."""
+    order = layout(doc)
     bad = []
-    for m in _modules():
-        for target, _ in _imports(PKG / f"{m}.py"):
-            if target == m:
-                continue
-            if target not in rank or rank[target] >= rank[m]:
-                bad.append(f"{m} imports {target}")
-    # a strict order admits no cycle; report the offenders
-    assert not bad, "; ".join(bad)
+    listed = [p for p, _ in order]
+    found = modules(pkg_dir)
+    if sorted(listed) != sorted(found) or len(listed) != len(set(listed)):
+        bad.append(f"subpackages listed {listed} != on disk {sorted(found)}")
+    stray = sorted(p.stem for p in pkg_dir.glob("*.py") if p.stem not in OUTSIDE)
+    if stray:
+        bad.append(f"modules outside any subpackage: {stray}")
+    layer = {p: i for i, p in enumerate(listed)}
+    rank = {(p, m): j for p, mods in order for j, m in enumerate(mods)}
+    for p, mods in order:
+        if sorted(mods) != found.get(p, []) or len(mods) != len(set(mods)):
+            bad.append(f"{p}/: modules listed {mods} != on disk {found.get(p, [])}")
+    for p, mods in found.items():
+        for m in [*mods, "__init__"]:
+            for tp, tm, names in imports(pkg_dir / p / f"{m}.py", p):
+                where = f"{p}.{m} imports {tp}.{tm}"
+                if tp not in layer or p not in layer:
+                    bad.append(f"{where}: unknown subpackage")
+                elif tp == "apps" and tm == "cli" and (p, m) != ("apps", "cli"):
+                    bad.append(f"{where}: library code must not import the CLI")
+                elif layer[tp] > layer[p]:
+                    bad.append(f"{where}: upward (layer {tp} above {p})")
+                elif tp == p and m != "__init__" and tm != m:
+                    if tm == "__init__" or rank.get((tp, tm), 1 << 30) >= rank.get((p, m), -1):
+                        bad.append(f"{where}: listed below it in {p}/")
+                bad += [
+                    f"{where}: private name {n}"
+                    for n in names
+                    if n.startswith("_") and n not in ("__version__", "__all__")
+                ]
+    return bad
 
 
-def test_library_never_imports_the_cli():
-    for m in _modules():
-        if m != "cli":
-            assert "cli" not in [t for t, _ in _imports(PKG / f"{m}.py")], m
+def test_the_tree_follows_the_documented_layers():
+    assert violations(PKG, DOC.read_text()) == []
 
 
-def test_no_module_imports_another_modules_private_names():
-    bad = [
-        f"{m} imports {t}.{n}"
-        for m in _modules()
-        for t, names in _imports(PKG / f"{m}.py")
-        for n in names
-        if n.startswith("_") and n != "__version__"
+def test_every_layer_and_module_is_documented_once():
+    order = layout(DOC.read_text())
+    assert [p for p, _ in order] == [
+        "core",
+        "model",
+        "viz",
+        "control",
+        "solvers",
+        "analysis",
+        "io",
+        "apps",
     ]
-    assert not bad, "; ".join(bad)
+    assert {p: sorted(m) for p, m in order} == modules(PKG)
+
+
+@pytest.mark.parametrize(
+    ("file", "line", "expect"),
+    [
+        ("model/basis.py", "from ..solvers.result import Result", "upward"),
+        ("model/params.py", "from .kernel import make_kernel", "listed below it"),
+        ("core/fileio.py", "from ..apps import reproduce", "upward"),
+        ("io/sweep.py", "from ..apps import cli", "must not import the CLI"),
+        ("analysis/metrics.py", "from ..apps.cli import main", "must not import the CLI"),
+        ("control/tuning.py", "from ..model.kernel import _cholesky_solve", "private name"),
+        ("viz/plots.py", "from beamcart.io.config import RunConfig", "upward"),
+    ],
+)
+def test_the_checker_finds_a_deliberately_bad_import(tmp_path, file, line, expect):
+    tree = tmp_path / "beamcart"
+    shutil.copytree(PKG, tree, ignore=shutil.ignore_patterns("__pycache__"))
+    path = tree / file
+    path.write_text(path.read_text() + f"\n\ndef _bad():\n    {line}\n")
+    found = violations(tree, DOC.read_text())
+    assert any(file.replace("/", ".").removesuffix(".py") in v and expect in v for v in found), found
+
+
+def test_the_checker_finds_an_undocumented_module(tmp_path):
+    tree = tmp_path / "beamcart"
+    shutil.copytree(PKG, tree, ignore=shutil.ignore_patterns("__pycache__"))
+    (tree / "analysis" / "newthing.py").write_text('"""x."""\n')
+    (tree / "stray.py").write_text('"""x."""\n')
+    found = violations(tree, DOC.read_text())
+    assert any("analysis/" in v and "newthing" in v for v in found), found
+    assert any("outside any subpackage" in v for v in found), found

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from beamcart.basis import cantilever, cantilever_roots
+from beamcart.model.basis import cantilever, cantilever_roots
 
 
 def test_roots_match_published_values():
@@ -133,7 +133,7 @@ class FlippedCantilever:
 
 
 def test_tabulated_basis_reproduces_values_and_two_derivatives():
-    from beamcart.basis import tabulate
+    from beamcart.model.basis import tabulate
 
     b = cantilever(16)
     tab = tabulate(FlippedCantilever(16))  # default: 1024 pieces
@@ -209,13 +209,13 @@ FREQ_EQ = {
 
 @pytest.mark.parametrize("kind", sorted(BLEVINS))
 def test_other_roots_match_published_values(kind):
-    from beamcart.basis import roots
+    from beamcart.model.basis import roots
 
     assert_allclose(roots(kind, 5), BLEVINS[kind], rtol=1e-8)
 
 
 def test_other_roots_solve_their_equations_to_machine_precision():
-    from beamcart.basis import roots
+    from beamcart.model.basis import roots
 
     k = roots("clamped-clamped", 16)
     assert np.max(np.abs(np.cos(k) - 1 / np.cosh(k))) < 1e-14
@@ -242,7 +242,7 @@ def _gram(b, nodes):
     ],
 )
 def test_other_bases_orthonormal_by_quadrature(kind, n, nodes):
-    from beamcart.basis import make_basis
+    from beamcart.model.basis import make_basis
 
     b = make_basis(kind, n)
     M, K = _gram(b, nodes)
@@ -256,7 +256,7 @@ def test_other_bases_orthonormal_by_quadrature(kind, n, nodes):
 
 @pytest.mark.parametrize("kind", ["clamped-clamped", "clamped-pinned", "pinned-pinned"])
 def test_other_bases_satisfy_their_boundary_conditions(kind):
-    from beamcart.basis import make_basis
+    from beamcart.model.basis import make_basis
 
     b = make_basis(kind, 16)
     k = b.k
@@ -285,7 +285,7 @@ def _clamped_printed_mp(k, x, d):
 
 @pytest.mark.parametrize("kind", ["clamped-clamped", "clamped-pinned"])
 def test_clamped_bases_match_high_precision_printed_form(kind):
-    from beamcart.basis import make_basis
+    from beamcart.model.basis import make_basis
 
     b = make_basis(kind, 16)
     xs = np.linspace(0.0, 1.0, 23)
@@ -307,7 +307,7 @@ def test_clamped_bases_match_high_precision_printed_form(kind):
 
 
 def test_sines_match_high_precision_to_mode_200():
-    from beamcart.basis import pinned_pinned
+    from beamcart.model.basis import pinned_pinned
 
     b = pinned_pinned(200)
     xs = np.linspace(0.0, 1.0, 17)
@@ -328,7 +328,7 @@ def test_sines_match_high_precision_to_mode_200():
     ("kind", "n", "bad"), [("clamped-pinned", 17, 17), ("pinned-pinned", 1025, 1025)]
 )
 def test_other_bases_refuse_too_many_modes(kind, n, bad):
-    from beamcart.basis import make_basis
+    from beamcart.model.basis import make_basis
 
     with pytest.raises(ValueError, match=f"n_modes = {bad}"):
         make_basis(kind, n)
@@ -356,7 +356,7 @@ class _Opaque:
 @pytest.mark.parametrize("kind", ["clamped-clamped", "clamped-pinned"])
 def test_closed_form_kernel_path_equals_tabulated_path(kind):
     import beamcart as bc
-    from beamcart.basis import basis_for
+    from beamcart.model.basis import basis_for
 
     system = bc.System(m=0.5, n_modes=4, boundary=kind)
     motion = bc.Trapezoid(t1=2, t2=4, t3=6)
@@ -373,8 +373,8 @@ def test_closed_form_kernel_path_equals_tabulated_path(kind):
 
 def test_supports_reach_the_linear_analysis_and_the_tuning():
     import beamcart as bc
-    from beamcart.basis import make_basis
-    from beamcart.linear import frequencies
+    from beamcart.model.basis import make_basis
+    from beamcart.model.linear import frequencies
 
     # a cart over a support does not couple: the beam frequencies are k_i^2 of its supports
     for kind in ("pinned-pinned", "clamped-clamped", "clamped-pinned"):
@@ -393,7 +393,7 @@ def test_supports_reach_the_linear_analysis_and_the_tuning():
 
 def test_boundary_keeps_default_hashes_and_enters_non_default_ones():
     import beamcart as bc
-    from beamcart.config import load_config
+    from beamcart.io.config import load_config
 
     # digests of the shipped examples computed with the code before System.boundary existed
     # (main at a316795): adding the field must not change any of them
@@ -439,8 +439,8 @@ def test_initial_deflection_at_a_support_is_refused():
 
 def test_cantilever_only_analyses_say_so():
     import beamcart as bc
-    from beamcart.response import ResponseTunedController
-    from beamcart.slowflow import modal_coefficients
+    from beamcart.analysis.slowflow import modal_coefficients
+    from beamcart.control.response import ResponseTunedController
 
     pp = bc.System(boundary="pinned-pinned")
     with pytest.raises(ValueError, match="slow flow is derived and validated for the cantilever"):

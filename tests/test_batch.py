@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import beamcart as bc
-from beamcart.basis import cantilever
+from beamcart.model.basis import cantilever
 
 
 class _UserBasis:

@@ -7,7 +7,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.model import make_kernel
+from beamcart.model.kernel import make_kernel
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from numpy_model import NumpyModel

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from beamcart.cli import main
+from beamcart.apps.cli import main
 
 EXAMPLE = """
 [system]
@@ -101,7 +101,7 @@ def test_help_has_examples(capsys):
 def test_physical_units_config_converts_with_eq_2_1(tmp_path):
     import math
 
-    from beamcart.config import load_config
+    from beamcart.io.config import load_config
 
     root = __import__("pathlib").Path(__file__).resolve().parents[1]
     cfg = load_config(root / "examples" / "physical_steel_strip.toml")
@@ -140,7 +140,7 @@ def test_physical_and_system_together_is_an_error(tmp_path, capsys):
 
 def test_tune_command_json_and_text(capsys):
     from beamcart import System
-    from beamcart.tuning import tune
+    from beamcart.control.tuning import tune
 
     assert main(["tune", "--m", "0.1", "--s", "0.9", "--sdot", "0.00333", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)

@@ -10,7 +10,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.config import (
+from beamcart.control import CONTROLLERS
+from beamcart.io.config import (
     PLANT_KEYS,
     ConfigError,
     RunConfig,
@@ -18,9 +19,8 @@ from beamcart.config import (
     load_config,
     parse_config,
 )
-from beamcart.control import CONTROLLERS
-from beamcart.integrate import SolverOptions
-from beamcart.motion import MOTIONS
+from beamcart.model.motion import MOTIONS
+from beamcart.solvers.integrate import SolverOptions
 
 FULL = {
     "system": {"m": 0.8, "omega_p": 5.0, "omega_q": 2.5, "n_modes": 3, "formulation": "thesis"},
@@ -160,7 +160,7 @@ def test_docs_config_md_is_generated_from_the_code():
     """docs/config.md is `python -m beamcart.config`'s output: the reference cannot drift."""
     from pathlib import Path
 
-    from beamcart.config import reference_markdown
+    from beamcart.io.config import reference_markdown
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "config.md"
     assert doc.read_text() == reference_markdown(), (
@@ -201,7 +201,7 @@ def test_si_factors_are_the_conversions_the_config_applies():
     """One table of SI conversions (config.SI_KEYS, si_factor) serves the reader and the CLI."""
     from pathlib import Path
 
-    from beamcart.config import SI_KEYS, SI_UNITS, load_config, si_unit
+    from beamcart.io.config import SI_KEYS, SI_UNITS, load_config, si_unit
 
     root = Path(__file__).resolve().parents[1]
     cfg = load_config(root / "examples" / "physical_steel_strip.toml")

@@ -103,7 +103,7 @@ def test_sampled_controller_with_unstable_gains_stops_with_a_message():
 
 
 def test_controller_registry_and_config_forms():
-    import beamcart.response  # noqa: F401  (registers its kind: control.register_controller)
+    import beamcart.control.response  # noqa: F401  (registers its kind: control.register_controller)
 
     assert set(CONTROLLERS) == {"constant", "internal_resonance", "response_tuned"}
     with pytest.raises(ValueError, match="already registered"):
@@ -157,7 +157,7 @@ def test_stiffness_error_keeps_the_schedule_and_changes_the_response():
 
 
 def test_stiffness_scale_scales_the_bare_beam_frequencies():
-    from beamcart.linear import frequencies
+    from beamcart.model.linear import frequencies
 
     base = bc.System(m=1e-9, omega_p=500.0, omega_q=400.0, n_modes=3)
     stiff = dataclasses.replace(base, stiffness_scale=1.21)
@@ -219,9 +219,9 @@ def _segment_per_call(method: str, t_end: float) -> tuple[np.ndarray, tuple[int,
     Python measures (with NumPy), asks the controller, writes the gains into the kernel,
     restarts the derivative through Kernel.rhs and calls rk_run up to the sample instant.
     """
-    from beamcart.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run
-    from beamcart.model import frame
-    from beamcart.simulate import H_FLOOR_REL, Y_LIMIT, prepare
+    from beamcart.model.kernel import frame
+    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run
+    from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT, prepare
 
     ctl = RampGains()
     p = prepare(SYS, MOTION, bc.Initial(tip=0.1), t_end, ctl, method=method, rtol=1e-9)
@@ -264,7 +264,7 @@ def test_fast_sampled_path_equals_one_rk_run_per_segment_bit_for_bit(method):
 
 
 def test_measurement_vector_layout_is_the_measurement_fields():
-    from beamcart.model import MEASURE_FIELDS
+    from beamcart.model.kernel import MEASURE_FIELDS
 
     names = tuple(f.name for f in dataclasses.fields(bc.Measurement))
     assert names == (*MEASURE_FIELDS, "state")  # simulate builds Measurement(*vector, state)

@@ -8,8 +8,7 @@ import pytest
 from scipy.integrate import trapezoid
 
 import beamcart as bc
-from beamcart.cli import main
-from beamcart.design import (
+from beamcart.analysis.design import (
     THESIS_GAINS,
     check_constraints,
     check_design_bounds,
@@ -17,6 +16,7 @@ from beamcart.design import (
     minimize,
     optimize_gains,
 )
+from beamcart.apps.cli import main
 
 # ---------------------------------------------------------------------------- minimize
 
@@ -179,7 +179,7 @@ def test_detuned_controller_scales_its_targets_and_keeps_old_config_hashes():
     cur = exact.targets(system, motion, t)
     b0, c0 = exact.schedule(system, motion, 20.0)
     b1, c1 = det.schedule(system, motion, 20.0)
-    from beamcart.piecewise import pp_table
+    from beamcart.model.piecewise import pp_table
 
     k0 = pp_table(b0, c0, t)[0]
     k1 = pp_table(b1, c1, t)[0]
@@ -276,7 +276,7 @@ def test_set2_optimum_beats_the_thesis_gains_and_a_check_grid():
     """Set 2 along the traverse (reduced resolution; examples/design_set2.py runs 41 x 41)."""
     from pathlib import Path
 
-    from beamcart.config import load_config
+    from beamcart.io.config import load_config
 
     cfg = load_config(Path(__file__).resolve().parents[1] / "examples" / "set2.toml")
     kw = dict(

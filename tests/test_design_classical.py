@@ -19,15 +19,15 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.design import minimize
-from beamcart.linear import frequency_response, state_space
-from beamcart.references import (
+from beamcart.analysis.design import minimize
+from beamcart.analysis.references import (
     den_hartog_fixed_points,
     den_hartog_tuning,
     hinf_optimum,
     max_damping_tuning,
     tmd_receptance,
 )
+from beamcart.model.linear import frequency_response, state_space
 
 K1 = float(bc.cantilever(1).k[0])
 W1 = K1**2  # first beam frequency

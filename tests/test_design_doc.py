@@ -55,7 +55,7 @@ def test_dense_grid_did_not_beat_the_optimum_by_more_than_one_percent():
 @pytest.mark.slow
 def test_stored_optimum_and_references_match_a_fresh_simulation():
     import beamcart as bc
-    from beamcart.design import evaluate
+    from beamcart.analysis.design import evaluate
 
     r = ds2.load()
     c = ds2.case()

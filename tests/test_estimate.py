@@ -26,7 +26,7 @@ import pytest
 from scipy import stats
 
 import beamcart as bc
-from beamcart.estimate import (
+from beamcart.control.estimate import (
     ESTIMATORS,
     DFTPeak,
     FrequencyTracker,
@@ -37,7 +37,7 @@ from beamcart.estimate import (
     fit_tone,
     track,
 )
-from beamcart.linear import frequencies
+from beamcart.model.linear import frequencies
 
 DT = 0.05
 

@@ -15,7 +15,7 @@ import sys
 
 import pytest
 
-from beamcart import executors
+from beamcart.core import executors
 
 
 def _frame_in(filename: str, name: str = "callback"):

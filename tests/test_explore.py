@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 from _browser import browser
 
-from beamcart import metrics
-from beamcart.cli import build_parser, main
-from beamcart.config import load_config, parse_config, read_toml
+from beamcart.analysis import metrics
+from beamcart.apps.cli import build_parser, main
+from beamcart.io.config import load_config, parse_config, read_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 SET2 = ROOT / "examples" / "set2.toml"
@@ -47,7 +47,7 @@ def _values(**kw):
 
 
 def test_fields_make_the_config_a_file_would():
-    from beamcart.explore import base_values, config_for
+    from beamcart.apps.explore import base_values, config_for
 
     base = load_config(SET2)
     assert base_values(base) == {
@@ -72,7 +72,7 @@ def test_fields_make_the_config_a_file_would():
 
 
 def test_a_bad_field_gives_the_cli_message(tmp_path, capsys):
-    from beamcart.explore import _error_text, config_for
+    from beamcart.apps.explore import _error_text, config_for
 
     base = load_config(SET2)
     bad = tmp_path / "bad.toml"
@@ -88,7 +88,7 @@ def test_a_bad_field_gives_the_cli_message(tmp_path, capsys):
 
 
 def test_figures_plot_the_envelope_of_the_run():
-    from beamcart.explore import MAX_POINTS, figures
+    from beamcart.apps.explore import MAX_POINTS, figures
 
     r = _reference(solver__t_end=50.0).simulate()
     f = figures(r)

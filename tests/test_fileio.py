@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from beamcart.cli import main
-from beamcart.fileio import (
+from beamcart.apps.cli import main
+from beamcart.core.fileio import (
     BUILDING_MARKER,
     OutputDir,
     OutputError,
@@ -236,7 +236,7 @@ def test_unwritable_parent_is_refused(tmp_path):
 
 
 def test_stale_cleanup_removes_only_beamcart_temp_folders_of_dead_processes(tmp_path):
-    from beamcart.fileio import clean_stale
+    from beamcart.core.fileio import clean_stale
 
     dead = 2**22 + 12345  # above the default pid_max: no such process
     ours = tmp_path / f".out.tmp-{dead}-abcd1234"
@@ -274,7 +274,7 @@ def test_force_refuses_to_delete_the_users_files_inside_a_beamcart_folder(tmp_pa
 
 
 def test_symlink_and_live_temp_folders_are_left_alone(tmp_path):
-    from beamcart.fileio import clean_stale
+    from beamcart.core.fileio import clean_stale
 
     real = tmp_path / "real"
     real.mkdir()
@@ -327,7 +327,7 @@ def test_a_sweep_resumes_beside_the_users_notes(tmp_path, capsys):
 
 
 def test_stale_cleanup_keeps_a_users_old_named_folder(tmp_path):
-    from beamcart.fileio import clean_stale
+    from beamcart.core.fileio import clean_stale
 
     (tmp_path / "thesis").mkdir()
     old = tmp_path / f".thesis.tmp-{2**22 + 9}-old"  # named like a moved-aside result

@@ -13,10 +13,10 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import beamcart as bc
-from beamcart.cli import main
-from beamcart.config import ConfigError, dump_toml, parse_config
-from beamcart.linear import frequencies
-from beamcart.tuning import tune
+from beamcart.apps.cli import main
+from beamcart.control.tuning import tune
+from beamcart.io.config import ConfigError, dump_toml, parse_config
+from beamcart.model.linear import frequencies
 
 FAST = settings(
     max_examples=150,

@@ -17,8 +17,8 @@ from _modelcheck import integrate_with_work, moving_profile
 from numpy.testing import assert_allclose
 
 from beamcart import ConstantGains, Stationary, System
-from beamcart.basis import cantilever
-from beamcart.model import make_kernel
+from beamcart.model.basis import cantilever
+from beamcart.model.kernel import make_kernel
 
 LA = "large_amplitude"
 
@@ -231,7 +231,7 @@ def _jacobian(kern, t, y0, h):
 
 def _linear_first_order(system, s, sd=0.0, sdd=0.0):
     """``A`` of ``y' = A y`` from :func:`beamcart.linear.linear_matrices`."""
-    from beamcart.linear import linear_matrices
+    from beamcart.model.linear import linear_matrices
 
     M, C, K = linear_matrices(system, s, sd, sdd)
     nx = M.shape[0]
@@ -295,7 +295,7 @@ def test_linearisation_on_a_moving_cart_has_the_frame_terms(n):
     Richardson-extrapolated central differences from h = 1e-4 (:func:`_jacobian`); f does not
     vanish on a moving cart, so rounding limits the check to 1e-10 relative.
     """
-    from beamcart.linear import linear_matrices
+    from beamcart.model.linear import linear_matrices
 
     motion = moving_profile()
     for t in (3.0, 7.5):
@@ -465,8 +465,8 @@ def test_one_mode_quartic_has_the_frame_terms():
     """The one-mode quartic with c6, c7 (``linear.quartic_terms``) gives the frequencies of
     ``linear_matrices`` with :func:`beamcart.linear.frame_terms` at n = 1, to 1e-12, and the
     tuning moves with cart speed differently from the Lagrangian formulation's."""
-    from beamcart.linear import frequencies
-    from beamcart.tuning import tune
+    from beamcart.control.tuning import tune
+    from beamcart.model.linear import frequencies
 
     for sd, sdd in ((0.0, 0.0), (0.01, -0.001), (1 / 30, 0.002), (-0.05, 0.01)):
         sysm = System(m=1.0, n_modes=1, omega_q=2.0, omega_p=5.0, formulation=LA)
@@ -586,8 +586,8 @@ def test_beam_terms_equal_their_einsum():
     kernel's ``par`` (rows ``(Ng, n)``; the loops read the transposed copy): 1e-12 relative at n
     = 1, 4, 16 and tip ~0.5.
     """
-    from beamcart.exact import beam_terms, scratch_size
-    from beamcart.model import N_PAR
+    from beamcart.model.exact import beam_terms, scratch_size
+    from beamcart.model.kernel import N_PAR
 
     rng = np.random.default_rng(77)
     for n in (1, 4, 16):

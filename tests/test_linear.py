@@ -7,7 +7,13 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.linear import (
+from beamcart.analysis.references import (
+    exact_point_mass_frequencies,
+    exact_tip_spring_mass_frequencies,
+    galerkin_point_mass_frequencies,
+)
+from beamcart.model.kernel import make_kernel
+from beamcart.model.linear import (
     INPUTS,
     OUTPUTS,
     frequencies,
@@ -15,13 +21,7 @@ from beamcart.linear import (
     linear_matrices,
     state_space,
 )
-from beamcart.model import make_kernel
-from beamcart.motion import Tabulated
-from beamcart.references import (
-    exact_point_mass_frequencies,
-    exact_tip_spring_mass_frequencies,
-    galerkin_point_mass_frequencies,
-)
+from beamcart.model.motion import Tabulated
 
 
 @pytest.mark.parametrize("formulation", ["thesis", "lagrangian"])
@@ -199,7 +199,7 @@ def test_cart_force_is_the_simulators_feedback(state):
 
 def test_base_load_uses_the_mode_integrals():
     # int_0^1 phi_i dx = -phi_i'''(0) / k_i^4 = 2 sigma_i / k_i (eq. 2.33 and phi'''' = k^4 phi)
-    from beamcart.basis import mode_consts
+    from beamcart.model.basis import mode_consts
 
     sysm = bc.System(m=0.3, n_modes=16)
     b = bc.cantilever(16)

@@ -9,8 +9,8 @@ from _modelcheck import integrate_with_work, moving_profile
 from numpy.testing import assert_allclose
 
 from beamcart import ConstantGains, ConstantSpeed, Initial, Stationary, System, Trapezoid, simulate
-from beamcart.basis import cantilever
-from beamcart.model import make_kernel
+from beamcart.model.basis import cantilever
+from beamcart.model.kernel import make_kernel
 
 
 @cache
@@ -136,7 +136,7 @@ def test_energy_change_equals_work_of_the_drive_under_gravity(load):
     motion = Trapezoid(t1=2, t2=4, t3=8)  # fast: the drive does visible work against the slope
     g = ConstantGains(0.3, 0.2, kdp=0.1, kdq=0.2) if load == "spring_mass" else ConstantGains()
     kern = make_kernel(sysm, motion, g.schedule(sysm, motion, 10.0), g.kdp, g.kdq)
-    from beamcart.simulate import initial_state
+    from beamcart.solvers.simulate import initial_state
 
     y0 = initial_state(sysm, Initial(tip=0.05, p=0.02, q=0.05))
     E, W = integrate_with_work(kern, y0, 10.0)
@@ -164,7 +164,7 @@ def test_static_sag_under_gravity_matches_beam_theory(load):
     # cantilever under its own weight, v(1) = g L^4 / (8 EI) (Roark, Formulas for Stress and
     # Strain, 7th ed., Table 8.1 case 2a), plus the weight m g at the tip, m g L^3 / (3 EI)
     # (case 1a); the modal series of the deflection converges as k_n^-4: 16 modes -> ~1e-6
-    from beamcart.model import static_state
+    from beamcart.model.kernel import static_state
 
     m, g = 0.2, 0.05
     sysm = System(m=m, n_modes=16, load=load, gravity=g, omega_q=30.0)
@@ -207,7 +207,7 @@ def test_contact_force_of_rigid_mass_is_weight_plus_inertia():
 
 
 def test_point_loads_refuse_linear_analysis():
-    from beamcart.linear import frequencies
+    from beamcart.model.linear import frequencies
 
     with pytest.raises(ValueError, match="spring-mass"):
         frequencies(System(load="rigid_mass"), 0.5)
@@ -319,7 +319,7 @@ def test_run_stops_where_the_load_lifts_off():
 
 def test_lift_off_messages_of_an_si_run_give_seconds_and_metres():
     # the run above with scales attached (as an SI config's): the same crossing, also in SI
-    from beamcart.params import Scales
+    from beamcart.model.params import Scales
 
     sc = Scales(length=2.0, time=0.5, mass=3.0)
     sysm = System(load="rigid_mass", m=1e-4, gravity=1.0, n_modes=16)

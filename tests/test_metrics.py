@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from beamcart.metrics import envelope, envelope_at, settling_time
+from beamcart.analysis.metrics import envelope, envelope_at, settling_time
 
 
 def test_envelope_of_decaying_sinusoid():
@@ -31,7 +31,7 @@ def test_settling_time():
 def test_energy_transfer_order_in_tuned_case():
     # thesis sec. 4.3: with the beam excited and the system tuned, energy reaches q before p
     import beamcart as bc
-    from beamcart.metrics import energy_transfer
+    from beamcart.analysis.metrics import energy_transfer
 
     r = bc.simulate(
         bc.System(m=1.0),
@@ -64,7 +64,7 @@ def test_residual_vibration_tells_damping_apart_where_total_energy_does_not():
     # issue #10, item 7: E(400)/E(0) measured the p-spring's static offset under the cart's
     # deceleration (~2.1e-8 whatever the damping); the vibration about the quasi-static
     # equilibrium is what damping removes
-    from beamcart.metrics import summarize
+    from beamcart.analysis.metrics import summarize
 
     weak, strong = summarize(_tuned(0.1, 0.1)), summarize(_tuned(0.15, 0.15))
     total = [s["energy_total_effective"]["final_over_initial"] for s in (weak, strong)]
@@ -79,7 +79,7 @@ def test_cart_decelerating_without_vibration_has_no_residual_vibration():
     # the mass started at its quasi-static offset p_s = -s''/omega_p^2, beam and q at rest: the
     # exact solution stays there, so the vibration energy is ~0 although the spring holds energy
     import beamcart as bc
-    from beamcart.metrics import quasi_static_p, summarize, vibration_energy
+    from beamcart.analysis.metrics import quasi_static_p, summarize, vibration_energy
 
     sysm = bc.System(m=1.0, omega_p=3.0, omega_q=2.0)
     motion = bc.ConstantDeceleration(T=20.0)
@@ -98,7 +98,7 @@ def test_cart_decelerating_without_vibration_has_no_residual_vibration():
 def test_vibration_energy_is_the_total_once_the_cart_rests():
     # after motion.t_end the equilibrium is p = p_e, q = q_e, alpha = 0
     import beamcart as bc
-    from beamcart.metrics import vibration_energy
+    from beamcart.analysis.metrics import vibration_energy
 
     r = bc.simulate(bc.System(m=1.0), bc.Trapezoid(t1=5, t2=10, t3=15), t_end=20.0)
     rest = r.t > 15.0 + 1e-9
@@ -109,7 +109,7 @@ def test_energy_transfer_is_thresholded_against_the_initial_energy():
     # issue #10, item 8: Set 4's q decays in its own damper with the cart at the root, where q
     # does not couple to the beam; a share of the *current* total reported a transfer to the beam
     import beamcart as bc
-    from beamcart.metrics import energy_partition, energy_transfer
+    from beamcart.analysis.metrics import energy_partition, energy_transfer
 
     r = _tuned(0.3, 0.9, bc.Initial(tip=1e-5, p=1e-5, q=0.1), t_end=60.0)
     part = energy_partition(r)
@@ -123,7 +123,7 @@ def test_suppression_ratio_at_the_noise_floor_is_only_a_lower_bound():
     # issue #10, item 10: a tuned envelope below 10 atol is noise
     from types import SimpleNamespace
 
-    from beamcart.metrics import noise_floor, suppression_at
+    from beamcart.analysis.metrics import noise_floor, suppression_at
 
     t = np.linspace(0.0, 400.0, 8001)
 

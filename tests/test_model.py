@@ -9,8 +9,8 @@ from _modelcheck import integrate_with_work, moving_profile
 from numpy.testing import assert_allclose
 
 from beamcart import ConstantGains, Stationary, System, Trapezoid
-from beamcart.basis import cantilever
-from beamcart.model import make_kernel
+from beamcart.model.basis import cantilever
+from beamcart.model.kernel import make_kernel
 
 
 @cache
@@ -378,7 +378,7 @@ def test_diagnostics_equal_the_per_sample_routines(kind):
     ``power_parts``, ``frame`` (cart, gains, modes at s) and the tip and under-cart deflections
     summed in the same order, for every formulation, load and both branches of the basis.
     """
-    from beamcart.model import DIAG_COLUMNS, energy_parts_into, frame, power_parts
+    from beamcart.model.kernel import DIAG_COLUMNS, energy_parts_into, frame, power_parts
 
     rng = np.random.default_rng(1414)
     n = 4

@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from beamcart import ConstantDeceleration, Stationary, Tabulated, Trapezoid, from_callable
-from beamcart.motion import motion_from_dict
+from beamcart.model.motion import motion_from_dict
 
 
 def test_trapezoid_defaults():

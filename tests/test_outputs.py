@@ -11,9 +11,9 @@ import pytest
 import xarray as xr
 from numpy.testing import assert_allclose
 
-from beamcart.cli import main
-from beamcart.config import ConfigError, load_config, parse_config
-from beamcart.result import Outputs
+from beamcart.apps.cli import main
+from beamcart.io.config import ConfigError, load_config, parse_config
+from beamcart.solvers.result import Outputs
 
 ROOT = Path(__file__).resolve().parents[1]
 

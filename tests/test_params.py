@@ -88,7 +88,7 @@ def test_physical_values_that_overflow_are_a_valueerror():
 
 
 def test_supports_names_each_end_of_every_boundary():
-    from beamcart.params import BOUNDARIES, supports
+    from beamcart.model.params import BOUNDARIES, supports
 
     ends = {b: supports(b) for b in BOUNDARIES}
     assert ends["clamped-free"] == ("clamped", "free")

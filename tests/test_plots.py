@@ -12,8 +12,8 @@ import pytest
 from numpy.testing import assert_array_equal
 
 import beamcart as bc
-from beamcart import plots
-from beamcart.tuning import tuning_curve
+from beamcart.control.tuning import tuning_curve
+from beamcart.viz import plots
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +121,7 @@ def test_control_diagram_is_a_closed_loop_with_arrows_clear_of_text():
     # issue #10, item 21: Fig. 3.7 drew arrows through text, open loop, with K_dp p' added
     from matplotlib.text import Annotation
 
-    from beamcart.plots import _DIAGRAM_BLOCKS
+    from beamcart.viz.plots import _DIAGRAM_BLOCKS
 
     fig = plots.control_diagram_plot()
     fig.canvas.draw()
@@ -201,7 +201,7 @@ def test_legends_are_placed_clear_of_the_data(result):
 
 
 def _spectrum(w0=3.0):
-    from beamcart.spectral import psd
+    from beamcart.analysis.spectral import psd
 
     t = np.arange(0, 200, 0.01)
     return psd(t, np.sin(w0 * t) + 1e-3 * np.sin(22.1 * t), nperseg=4096)
@@ -230,7 +230,7 @@ def test_psd_plot_draws_what_its_legend_names():
 
 def test_spectrogram_frequency_axis_is_cropped_to_the_content():
     # issue #10, item 21: spectrograms with 80 % empty panels
-    from beamcart.spectral import spectrogram
+    from beamcart.analysis.spectral import spectrogram
 
     t = np.arange(0, 200, 0.01)
     sg = spectrogram(t, np.sin(3.0 * t), nperseg=2048).band(0, 70)

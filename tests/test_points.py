@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.basis import basis_for, beam_field, make_basis
+from beamcart.model.basis import basis_for, beam_field, make_basis
 
 
 def _static_point_load(a, x):
@@ -110,7 +110,7 @@ def test_constant_speed_profile():
     assert not m.ends_at_rest()
     assert m(8.0) == pytest.approx((0.9, 0.0, 0.0), rel=1e-15, abs=0)  # held at rest after T
     assert bc.ConstantSpeed(s0=0.5, s1=0.5, T=1.0).ends_at_rest()
-    from beamcart.motion import motion_from_dict
+    from beamcart.model.motion import motion_from_dict
 
     assert motion_from_dict(m.to_dict()) == m
     assert m.to_dict() == {"kind": "constant_speed", "s0": 0.2, "s1": 0.9, "T": 7.0}
@@ -129,7 +129,7 @@ def test_constant_speed_run_stops_at_T():
 
 
 def test_constant_speed_in_a_config():
-    from beamcart.config import parse_config
+    from beamcart.io.config import parse_config
 
     cfg = parse_config(
         {

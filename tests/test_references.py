@@ -12,7 +12,7 @@ import sympy as sp
 from numpy.testing import assert_allclose
 from scipy.optimize import minimize_scalar
 
-from beamcart.references import (
+from beamcart.analysis.references import (
     den_hartog_fixed_points,
     den_hartog_tuning,
     hinf_optimum,

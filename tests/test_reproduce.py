@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from beamcart.cli import main
+from beamcart.apps.cli import main
 
 EXPECTED = [f"fig3_{i}" for i in range(1, 8)] + [f"fig4_{i}" for i in range(1, 26)]
 
@@ -94,8 +94,8 @@ def test_report_renders_every_figure_in_headless_chromium(repro):
 
 def test_example_configs_match_the_reproduced_cases():
     # examples/setN.toml are the user-facing copies of the reproduction's cases
-    from beamcart.config import load_config
-    from beamcart.reproduce import CASES
+    from beamcart.apps.reproduce import CASES
+    from beamcart.io.config import load_config
 
     root = Path(__file__).resolve().parents[1] / "examples"
     for case in CASES:
@@ -140,7 +140,7 @@ CASE_FIGS = {"set1": "fig4_4", "set3": "fig4_12", "set2": "fig4_17", "set4": "fi
 
 
 def test_report_gives_only_a_bound_for_a_ratio_at_the_noise_floor():
-    from beamcart.report import _suppression_table
+    from beamcart.apps.report import _suppression_table
 
     def cmp(tuned, detuned, floor=1e-10):
         low = tuned < floor
@@ -170,7 +170,7 @@ def test_report_gives_only_a_bound_for_a_ratio_at_the_noise_floor():
 
 
 def test_psd_caption_names_the_markings_drawn():
-    from beamcart.reproduce import CASES, _psd_caption
+    from beamcart.apps.reproduce import CASES, _psd_caption
 
     sp = {
         "omega3_range": [0.65, 3.52],

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 
 import beamcart as bc
-from beamcart.config import ConfigError, dump_toml, parse_config
 from beamcart.control import CONTROLLERS, Measurement, is_sampled
-from beamcart.estimate import NotchFilter, SineFit
-from beamcart.response import DEFAULT_SENSORS, ResponseTunedController, model_targets
-from beamcart.sensors import Sensors
+from beamcart.control.estimate import NotchFilter, SineFit
+from beamcart.control.response import DEFAULT_SENSORS, ResponseTunedController, model_targets
+from beamcart.control.sensors import Sensors
+from beamcart.io.config import ConfigError, dump_toml, parse_config
 
 ROOT = Path(__file__).resolve().parents[1]
 NOMINAL = bc.System(m=1.0, omega_p=24.0, omega_q=20.0)
@@ -309,7 +309,7 @@ def test_a_config_run_on_both_backends(backend):
 
 
 def test_it_runs_in_a_sweep_with_dotted_keys(tmp_path):
-    from beamcart.sweep import load_sweep, run_sweep
+    from beamcart.io.sweep import load_sweep, run_sweep
 
     spec = tmp_path / "s.toml"
     base = _config()
@@ -387,7 +387,7 @@ def test_stored_study_matches_a_fresh_simulation():
             "controller": {"kind": "response_tuned", "kdp": 0.3, "kdq": 0.3},
         }
     )
-    from beamcart import metrics
+    from beamcart.analysis import metrics
 
     env = metrics.summarize(cfg.simulate())["tip"]["envelope"]["200"]
     (row,) = study._pick(r, "response-tuned", 0.8, 1.0)

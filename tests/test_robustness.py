@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from beamcart.cli import main
+from beamcart.apps.cli import main
 
 LONG = """
 [system]

@@ -12,9 +12,9 @@ import pytest
 from scipy import stats
 
 import beamcart as bc
-from beamcart import sensors as sensmod
 from beamcart.control import Gains, Measurement
-from beamcart.sensors import SIGNALS, Sensors
+from beamcart.control import sensors as sensmod
+from beamcart.control.sensors import SIGNALS, Sensors
 
 
 def _meas(t: float, **kw: float) -> Measurement:

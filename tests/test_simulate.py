@@ -123,8 +123,8 @@ def test_effective_energy_equals_passive_without_gains_and_tracks_gains():
 
 def test_scipy_backend_failure_keeps_solver_message():
     """A SciPy step failure reports SciPy's own reason (it came from step()'s return value)."""
-    from beamcart.integrate import SolverOptions
-    from beamcart.simulate import _Progress, _Run, _run_scipy
+    from beamcart.solvers.integrate import SolverOptions
+    from beamcart.solvers.simulate import _Progress, _Run, _run_scipy
 
     class Blowup:
         """A kernel stand-in whose right-hand side is non-finite from its 200th call on.
@@ -142,7 +142,7 @@ def test_scipy_backend_failure_keeps_solver_message():
             self.calls += 1
             return np.full(y.shape, np.nan) if self.calls > 200 else self.kernel.rhs(t, y)
 
-    from beamcart.model import make_kernel
+    from beamcart.model.kernel import make_kernel
 
     system = bc.System()
     kern = make_kernel(system, bc.Stationary(0.5))
@@ -174,7 +174,7 @@ def test_netcdf_round_trip_gives_the_same_result(tmp_path):
     """Result.from_netcdf (beamcart.load) reads back what to_netcdf wrote (#10, item 17)."""
     import xarray as xr
 
-    from beamcart import metrics
+    from beamcart.analysis import metrics
 
     r = bc.simulate(
         bc.System(),
@@ -253,7 +253,7 @@ def test_the_last_sample_is_t_end_whatever_the_rounding_of_t_end_over_sample_dt(
 
 def test_summary_of_a_supported_right_end_reports_the_midspan():
     # pinned-pinned: the tip does not move; the summary gives v(1/2, t) as the response plot
-    from beamcart.params import Scales
+    from beamcart.model.params import Scales
 
     sysm = bc.System(m=0.1, n_modes=3, boundary="pinned-pinned", load="force", gravity=1.0)
     r = bc.simulate(sysm, bc.ConstantSpeed(T=2.0), bc.Initial(tip=0.0), sample_dt=0.01)

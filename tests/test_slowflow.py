@@ -18,12 +18,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import beamcart as bc
-from beamcart import slowflow as sf
-from beamcart.config import load_config
-from beamcart.linear import frequencies, linear_matrices
-from beamcart.metrics import envelope
-from beamcart.model import make_kernel
-from beamcart.tuning import tune
+from beamcart.analysis import slowflow as sf
+from beamcart.analysis.metrics import envelope
+from beamcart.control.tuning import tune
+from beamcart.io.config import load_config
+from beamcart.model.kernel import make_kernel
+from beamcart.model.linear import frequencies, linear_matrices
 
 sp = pytest.importorskip("sympy")
 
@@ -443,7 +443,7 @@ def test_result_forms_and_bad_inputs(tmp_path):
 
 
 def test_fast_objective_tracks_the_full_beam_energy_at_small_amplitude():
-    from beamcart.design import evaluate
+    from beamcart.analysis.design import evaluate
 
     cfg = load_config("examples/set2.toml")
     ini = dataclasses.replace(cfg.initial, tip=1e-2)
@@ -457,7 +457,7 @@ def test_fast_objective_tracks_the_full_beam_energy_at_small_amplitude():
 def test_cli_slowflow_writes_envelopes_figure_and_timings(tmp_path):
     import xarray as xr
 
-    from beamcart.cli import main
+    from beamcart.apps.cli import main
 
     cfg = tmp_path / "c.toml"
     cfg.write_text(
@@ -490,8 +490,8 @@ def test_cli_slowflow_si_config_reports_si_and_refuses_a_used_out_before_any_wor
 
     import xarray as xr
 
-    from beamcart.cli import main
-    from beamcart.config import load_config
+    from beamcart.apps.cli import main
+    from beamcart.io.config import load_config
 
     src = Path("examples/physical_steel_strip.toml")
     sc = load_config(src).scales
@@ -518,7 +518,7 @@ def test_cli_slowflow_si_config_reports_si_and_refuses_a_used_out_before_any_wor
 
 
 def test_cli_slowflow_refuses_a_diverging_slow_flow_and_writes_nothing(tmp_path, capsys):
-    from beamcart.cli import main
+    from beamcart.apps.cli import main
 
     cfg = tmp_path / "c.toml"  # negative damping: the slow flow grows without bound
     cfg.write_text(Path("examples/set1.toml").read_text().replace("kdp = 0.0", "kdp = -0.3"))
@@ -597,7 +597,7 @@ def test_cli_slowflow_ctrl_c_in_the_full_simulation_stops_and_writes_nothing(tmp
 def test_cli_slowflow_warns_where_first_order_misses_the_full_model(tmp_path, capsys):
     # examples/nonresonant.toml is far from Omega_1 ~ 2 Omega_3: p's response there is the
     # non-resonant forced part, which first order omits (measured 83 % of p's peak)
-    from beamcart.cli import main
+    from beamcart.apps.cli import main
 
     out = tmp_path / "out"
     assert main(["slowflow", "examples/nonresonant.toml", "--out", str(out), "--no-plot"]) == 0

@@ -145,7 +145,7 @@ def test_stored_points_match_a_fresh_simulation():
         assert z[k] == pytest.approx(rest[k], rel=1e-6), k
     c = st.moving_case("set2")
     import beamcart as bc
-    from beamcart.design import evaluate
+    from beamcart.analysis.design import evaluate
 
     ctl = dataclasses.replace(c["controller"], **r["design"]["two_stage"]["x"])
     res = bc.simulate(c["system"], c["motion"], c["initial"], None, ctl, solver=c["solver"])

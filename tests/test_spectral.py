@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from beamcart.spectral import harmonic_fractions, label_peaks, psd, resample, spectrogram
+from beamcart.analysis.spectral import harmonic_fractions, label_peaks, psd, resample, spectrogram
 
 
 def _signal(dt=0.01, T=400.0, seed=0):
@@ -91,7 +91,7 @@ def test_peak_labels_and_harmonic_fractions():
 
 def test_peaks_below_the_relative_threshold_are_not_listed():
     # issue #10, item 9: summary.json listed "peaks" at 1e-30 of the largest
-    from beamcart.spectral import PEAK_THRESHOLD
+    from beamcart.analysis.spectral import PEAK_THRESHOLD
 
     dt = 0.01
     t = np.arange(0, 300, dt)
@@ -106,7 +106,7 @@ def test_peaks_below_the_relative_threshold_are_not_listed():
 
 
 def test_harmonic_labels_only_with_an_omega3_and_within_resolution():
-    from beamcart.spectral import within_resolution
+    from beamcart.analysis.spectral import within_resolution
 
     dt, w3 = 0.01, 1.5
     t = np.arange(0, 300, dt)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from beamcart.cli import main
-from beamcart.config import ConfigError
-from beamcart.sweep import load_sweep, run_sweep
+from beamcart.apps.cli import main
+from beamcart.io.config import ConfigError
+from beamcart.io.sweep import load_sweep, run_sweep
 
 SPEC = """
 [base.system]
@@ -150,7 +150,7 @@ def test_one_hash_for_run_sweep_record_and_result(tmp_path):
     import json
 
     import beamcart as bc
-    from beamcart.config import load_config
+    from beamcart.io.config import load_config
 
     cfg_path = tmp_path / "x.toml"
     cfg_path.write_text(
@@ -220,7 +220,7 @@ def _short(tmp_path, kdp="[0.0, 0.1]", t_end=4.0, batch=1, name="short.toml", kd
 def test_csv_round_trips_messages_with_commas_quotes_and_newlines(tmp_path, monkeypatch):
     import pandas as pd
 
-    from beamcart.config import RunConfig
+    from beamcart.io.config import RunConfig
 
     nasty = 'solver said "no", then: a, b\nand a second line'
     orig = RunConfig.simulate
@@ -322,7 +322,7 @@ def test_si_sweep_overrides_are_in_si_units(tmp_path, monkeypatch):
 
     import pandas as pd
 
-    from beamcart.config import load_config, parse_config
+    from beamcart.io.config import load_config, parse_config
 
     folder, base = _si_base(tmp_path)
     spec = folder / "si.toml"
@@ -367,7 +367,7 @@ def test_si_sweep_overrides_are_in_si_units(tmp_path, monkeypatch):
 def test_si_sweep_over_physical_mass(tmp_path):
     import json
 
-    from beamcart.config import parse_config
+    from beamcart.io.config import parse_config
 
     folder, base = _si_base(tmp_path)
     spec = folder / "mass.toml"
@@ -439,7 +439,7 @@ def test_incomplete_runs_exit_1(tmp_path, capsys):
 
 def _interrupt_on_call(monkeypatch, n):
     """Make the n-th simulate() receive a Ctrl-C, which it survives as simulate() does."""
-    from beamcart.config import RunConfig
+    from beamcart.io.config import RunConfig
 
     orig = RunConfig.simulate
     calls = []

@@ -9,14 +9,14 @@ from numpy.testing import assert_allclose
 
 import beamcart as bc
 from beamcart.control import InternalResonanceController
-from beamcart.linear import frequencies
-from beamcart.piecewise import pp_table
-from beamcart.tuning import (
+from beamcart.control.tuning import (
     sweep_acceleration,
     sweep_mass,
     sweep_omega_q,
     tune,
 )
+from beamcart.model.linear import frequencies
+from beamcart.model.piecewise import pp_table
 
 
 def _closed_form(m, s):

@@ -30,42 +30,46 @@ def _key_numba_cache() -> None:
     if not base:
         return
     h = hashlib.sha256()
-    for f in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(f.name.encode())
+    for f in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(f.relative_to(Path(__file__).parent).as_posix().encode())
         h.update(f.read_bytes())
     numba.core.config.CACHE_DIR = os.path.join(base, f"beamcart-{h.hexdigest()[:16]}")  # type: ignore[attr-defined]
 
 
 _key_numba_cache()
 
-from .basis import Basis as Basis
-from .basis import ModeBasis as ModeBasis
-from .basis import cantilever as cantilever
-from .control import ConstantGains as ConstantGains
-from .control import Gains as Gains
-from .control import InternalResonanceController as InternalResonanceController
-from .control import Measurement as Measurement
-from .control import SampledController as SampledController
-from .integrate import SolverOptions as SolverOptions
-from .motion import ConstantDeceleration as ConstantDeceleration
-from .motion import ConstantSpeed as ConstantSpeed
-from .motion import Stationary as Stationary
-from .motion import Tabulated as Tabulated
-from .motion import Trapezoid as Trapezoid
-from .motion import from_callable as from_callable
-from .params import Initial as Initial
-from .params import Physical as Physical
-from .params import Scales as Scales
-from .params import System as System
-from .result import Outputs as Outputs
-from .result import Result as Result
-from .result import load as load
-from .simulate import HarmonicForce as HarmonicForce
-from .simulate import simulate as simulate
-from .simulate import simulate_force as simulate_force
-from .simulate import simulate_many as simulate_many
-from .tuning import tune as tune
-from .version import __version__ as __version__
+from . import _moved
+
+_moved.install()
+
+from .control.controllers import ConstantGains as ConstantGains
+from .control.controllers import Gains as Gains
+from .control.controllers import InternalResonanceController as InternalResonanceController
+from .control.controllers import Measurement as Measurement
+from .control.controllers import SampledController as SampledController
+from .control.tuning import tune as tune
+from .core.version import __version__ as __version__
+from .model.basis import Basis as Basis
+from .model.basis import ModeBasis as ModeBasis
+from .model.basis import cantilever as cantilever
+from .model.motion import ConstantDeceleration as ConstantDeceleration
+from .model.motion import ConstantSpeed as ConstantSpeed
+from .model.motion import Stationary as Stationary
+from .model.motion import Tabulated as Tabulated
+from .model.motion import Trapezoid as Trapezoid
+from .model.motion import from_callable as from_callable
+from .model.params import Initial as Initial
+from .model.params import Physical as Physical
+from .model.params import Scales as Scales
+from .model.params import System as System
+from .solvers.integrate import SolverOptions as SolverOptions
+from .solvers.result import Outputs as Outputs
+from .solvers.result import Result as Result
+from .solvers.result import load as load
+from .solvers.simulate import HarmonicForce as HarmonicForce
+from .solvers.simulate import simulate as simulate
+from .solvers.simulate import simulate_force as simulate_force
+from .solvers.simulate import simulate_many as simulate_many
 
 __all__ = [
     "Basis",
@@ -97,3 +101,10 @@ __all__ = [
     "simulate_many",
     "tune",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``beamcart.linear`` and the other flat module names of 0.1 (see ``beamcart._moved``)."""
+    if name in _moved.MOVED:
+        return _moved.moved_module(name)
+    raise AttributeError(f"module 'beamcart' has no attribute {name!r}")

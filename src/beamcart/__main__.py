@@ -1,5 +1,5 @@
 """``python -m beamcart``: the command line (:mod:`beamcart.cli`)."""
 
-from .cli import main
+from .apps.cli import main
 
 raise SystemExit(main())

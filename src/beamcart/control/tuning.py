@@ -29,8 +29,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.optimize import brentq
 
-from .basis import basis_for
-from .linear import (
+from ..model.basis import basis_for
+from ..model.linear import (
     MODELS,
     frequencies,
     pair_and_slope,
@@ -38,8 +38,8 @@ from .linear import (
     quartic_terms,
     sigma_and_slope,
 )
-from .motion import Motion
-from .params import System, check_real
+from ..model.motion import Motion
+from ..model.params import System, check_real
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -287,7 +287,7 @@ class TuningCurve:
             if k != self.coord
         }
         data["sigma"] = ((self.coord,), self.sigma, {"long_name": long["sigma"], "units": "1"})
-        from .version import __version__
+        from ..core.version import __version__
 
         attrs = {"model": self.model, "beamcart_version": __version__, "Conventions": "CF-1.8"}
         coord_attrs = {"long_name": long.get(self.coord, self.coord), "units": "1"}
@@ -320,7 +320,7 @@ class TuningCurve:
         -------
         matplotlib.figure.Figure
         """
-        from .plots import tuning_plot
+        from ..viz.plots import tuning_plot
 
         return tuning_plot(self, **kw)
 

@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from .fileio import OutputDir, check_output_path, write_json
-from .linear import MODELS
-from .params import FORMULATIONS
+from ..core.fileio import OutputDir, check_output_path, write_json
+from ..model.linear import MODELS
+from ..model.params import FORMULATIONS
 
 __all__ = ["main"]
 
@@ -61,7 +61,7 @@ def _add_run(p: argparse.ArgumentParser) -> None:
 
 
 def _load(path: str) -> Any:
-    from .config import ConfigError, load_config
+    from ..io.config import ConfigError, load_config
 
     try:
         return load_config(path)
@@ -76,11 +76,11 @@ def _t_end_text(cfg: Any) -> str:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .version import __version__
+    from ..core.version import __version__
 
     cfg = _load(args.config)
     if args.at:
-        from .config import ConfigError
+        from ..io.config import ConfigError
 
         try:
             cfg = cfg.with_points(args.at)
@@ -169,15 +169,15 @@ def _add_validate(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .config import ConfigError, read_toml
+    from ..io.config import ConfigError, read_toml
 
     try:
         head = read_toml(args.config)
     except ConfigError:
         head = {}  # _load reports the problem with the right message
     if "grid" in head or "runs" in head:  # a sweep spec: validate every run's config
-        from .config import ConfigError
-        from .sweep import load_sweep
+        from ..io.config import ConfigError
+        from ..io.sweep import load_sweep
 
         try:
             sweep = load_sweep(args.config)
@@ -192,7 +192,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     sc = cfg.scales
     t_end = f"{cfg.t_end:g}" if sc is None else f"{cfg.t_end * sc.time:g} s"
     _log(args, f"{args.config}: ok (t_end = {t_end}, sha256 {cfg.digest()[:12]})")
-    from .config import si_unit
+    from ..io.config import si_unit
 
     si = "physical" in head
     defaults = [
@@ -234,13 +234,13 @@ def _add_tune(p: argparse.ArgumentParser) -> None:
 
 
 def _system(args: argparse.Namespace, **kw: Any) -> Any:
-    from .params import System
+    from ..model.params import System
 
     return System(m=args.m, n_modes=args.n_modes, formulation=args.formulation, **kw)
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from .tuning import tune, tuning_curve
+    from ..control.tuning import tune, tuning_curve
 
     system = _system(args)
     if args.profile is None:
@@ -259,13 +259,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             print(f"  Omega_3  = {t.omega3:.10g}")
             print(f"  sigma    = {t.sigma:.10g}")
         return EXIT_OK
-    from .fileio import atomic_write
-    from .motion import Trapezoid
+    from ..core.fileio import atomic_write
+    from ..model.motion import Trapezoid
 
     motion = Trapezoid()
     if not math.isfinite(args.dt) or args.dt <= 0:
         raise UsageError(f"--dt = {args.dt!r} must be a finite number > 0")
-    from .tuning import MAX_TUNING_POINTS
+    from ..control.tuning import MAX_TUNING_POINTS
 
     cap = MAX_TUNING_POINTS[args.model]
     if motion.t_end / args.dt > cap:
@@ -296,7 +296,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         try:
             curve.to_csv(out.path("tuning.csv"))
             ds = curve.to_xarray()
-            from .fileio import digest
+            from ..core.fileio import digest
 
             inputs = {"system": system.to_dict(), "model": args.model, "dt": args.dt}
             ds.attrs.update(inputs=json.dumps(inputs), config_sha256=digest(inputs))
@@ -331,8 +331,8 @@ def _add_frequencies(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_frequencies(args: argparse.Namespace) -> int:
-    from .linear import frequencies
-    from .params import check_real
+    from ..model.linear import frequencies
+    from ..model.params import check_real
 
     wq = check_real("--omega-q", args.omega_q, lo=0.0, lo_open=True, hi=1e6)
     wp = args.omega_p if args.omega_p is not None else 2.0 * wq
@@ -407,8 +407,8 @@ _DESIGN_LIMITS = {  # --max-<flag> -> constraint, and its SI unit with [physical
 
 
 def _add_design(p: argparse.ArgumentParser) -> None:
-    from .design import DEFAULT_BOUNDS, LOCAL_METHODS, OBJECTIVES
-    from .executors import EXECUTORS
+    from ..analysis.design import DEFAULT_BOUNDS, LOCAL_METHODS, OBJECTIVES
+    from ..core.executors import EXECUTORS
 
     p.add_argument("config", help="run config (TOML): the plant, motion, start and controller")
     p.add_argument("--out", required=True, help="output directory")
@@ -476,8 +476,8 @@ def _parse_bounds(items: list[str] | None) -> dict[str, tuple[float, float]] | N
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
-    from .design import check_constraints, check_design_bounds, optimize_gains
-    from .version import __version__
+    from ..analysis.design import check_constraints, check_design_bounds, optimize_gains
+    from ..core.version import __version__
 
     cfg = _load(args.config)
     bounds = _parse_bounds(args.bounds)
@@ -588,7 +588,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         write_json(out.path("design.json"), record)
         ds = design.to_xarray()
         ds.attrs.update(config_sha256=cfg.digest(), beamcart_version=__version__)
-        from .fileio import atomic_write
+        from ..core.fileio import atomic_write
 
         atomic_write(out.path("landscape.nc"), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
         if not args.no_plot:
@@ -623,7 +623,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------------- sweep
 def _add_sweep(p: argparse.ArgumentParser) -> None:
-    from .executors import EXECUTORS
+    from ..core.executors import EXECUTORS
 
     p.add_argument("spec", help="sweep TOML ([base] config + [grid] or [[runs]])")
     p.add_argument("--out", required=True, help="sweep directory (resumed if it exists)")
@@ -674,8 +674,8 @@ def _check_scheduler(address: str, timeout: float) -> None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .config import ConfigError
-    from .sweep import SweepInterrupted, load_sweep, run_sweep
+    from ..io.config import ConfigError
+    from ..io.sweep import SweepInterrupted, load_sweep, run_sweep
 
     try:
         sweep = load_sweep(args.spec)
@@ -768,8 +768,8 @@ def _is_beamcart_png(path: Path) -> bool:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from .fileio import atomic_write
-    from .result import Result
+    from ..core.fileio import atomic_write
+    from ..solvers.result import Result
 
     src = Path(args.response)
     if not src.is_file():
@@ -786,7 +786,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     check_output_path(dest.parent / ".beamcart-plot-check", force=False, flag="--out")
     result = Result.from_netcdf(src)
     fig = result.plot(title=args.title or src.stem)
-    from .version import __version__
+    from ..core.version import __version__
 
     atomic_write(
         dest,
@@ -809,7 +809,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------------------- animate
 def _add_animate(p: argparse.ArgumentParser) -> None:
-    from .animate import DEFAULT_FPS, DEFAULT_SPEED
+    from ..viz.animate import DEFAULT_FPS, DEFAULT_SPEED
 
     p.add_argument("response", help="a response.nc written by `beamcart run`")
     p.add_argument("--out", required=True, help="movie to write: *.mp4 (ffmpeg) or *.gif (Pillow)")
@@ -839,15 +839,15 @@ def _add_animate(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_animate(args: argparse.Namespace) -> int:
-    from .animate import (
+    from ..model.params import check_real
+    from ..solvers.result import Result
+    from ..viz.animate import (
         animate,
         check_gif_fps,
         frame_times,
         is_beamcart_movie,
         movie_format,
     )
-    from .params import check_real
-    from .result import Result
 
     src = Path(args.response)
     if not src.is_file():
@@ -981,9 +981,9 @@ def _add_slowflow(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_slowflow(args: argparse.Namespace) -> int:
-    from .metrics import envelope
-    from .slowflow import SIGNALS, solve
-    from .version import __version__
+    from ..analysis.metrics import envelope
+    from ..analysis.slowflow import SIGNALS, solve
+    from ..core.version import __version__
 
     cfg = _load(args.config)
     if not (math.isfinite(args.band) and 0 < args.band <= 10):
@@ -1010,7 +1010,7 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     full = None
     t_full = None
     if not args.no_full:
-        from .simulate import simulate
+        from ..solvers.simulate import simulate
 
         _log(args, f"full simulation of {args.config} (t_end = {_t_end_text(cfg)}) for the overlay")
         t0 = time.perf_counter()
@@ -1024,7 +1024,7 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
         )
         t_full = time.perf_counter() - t0
         if not full.complete:  # an overlay on part of a run would be misread: nothing written
-            from .executors import INTERRUPTED_MESSAGE
+            from ..core.executors import INTERRUPTED_MESSAGE
 
             if full.stats.message.startswith(INTERRUPTED_MESSAGE):
                 raise KeyboardInterrupt
@@ -1091,7 +1091,7 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
         write_json(out.path("slowflow.json"), record)
         ds = slow.to_xarray(sc)
         ds.attrs.update(config_sha256=cfg.digest())
-        from .fileio import atomic_write
+        from ..core.fileio import atomic_write
 
         atomic_write(out.path("slowflow.nc"), lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
         if not args.no_plot:
@@ -1216,7 +1216,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n  " + "\n  ".join(_EXAMPLES.values()),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    from .version import __version__
+    from ..core.version import __version__
 
     parser.add_argument("--version", action="version", version=f"beamcart {__version__}")
     top = parser.add_mutually_exclusive_group()

@@ -23,7 +23,7 @@ import numpy as np
 import scipy.signal
 from scipy.interpolate import CubicSpline
 
-from .params import check_real
+from ..model.params import check_real
 
 __all__ = [
     "PEAK_THRESHOLD",

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .basis import ModeBasis, basis_for, beam_field
-from .fileio import atomic_write, digest
-from .integrate import SolverOptions
-from .model import (
+from ..core.fileio import atomic_write, digest
+from ..core.version import __version__
+from ..model.basis import ModeBasis, basis_for, beam_field
+from ..model.kernel import (
     D_EB,
     D_EC,
     D_EP,
@@ -35,9 +35,9 @@ from .model import (
     D_TIP,
     D_UNDER,
 )
-from .motion import Motion
-from .params import Initial, Scales, System, check_real, supports
-from .version import __version__
+from ..model.motion import Motion
+from ..model.params import Initial, Scales, System, check_real, supports
+from .integrate import SolverOptions
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -559,7 +559,7 @@ class Result:
         float
             Units of l; 0 without gravity.
         """
-        from .model import static_state
+        from ..model.kernel import static_state
 
         b = basis_for(self.system) if basis is None else basis
         sy = self.system
@@ -644,7 +644,7 @@ class Result:
             sy = self.system
             wq2 = sy.omega_q**2 - self.gains["kq"]
             return -sy.m * (wq2 * (self.q - sy.q_e) + self.gains["kdq"] * self.qdot)
-        from .model import make_kernel
+        from ..model.kernel import make_kernel
 
         kern = make_kernel(self.system, self.motion, None, basis=basis)
         return np.array([kern.contact_force(t, y) for t, y in zip(self.t, self.y, strict=True)])
@@ -930,8 +930,8 @@ class Result:
         """
         import xarray as xr
 
-        from .model import DIAG_COLUMNS
-        from .motion import motion_from_dict
+        from ..model.kernel import DIAG_COLUMNS
+        from ..model.motion import motion_from_dict
 
         try:
             with xr.open_dataset(path, engine="h5netcdf") as ds:
@@ -983,7 +983,7 @@ class Result:
 
     def plot(self, **kwargs: Any) -> Figure:
         """Time response in the layout of the thesis's Fig. 4.2 (p, q, tip)."""
-        from .plots import response_plot
+        from ..viz.plots import response_plot
 
         return response_plot(self, **kwargs)
 
@@ -1002,7 +1002,7 @@ class Result:
         -------
         beamcart.animate.Movie
         """
-        from .animate import animate
+        from ..viz.animate import animate
 
         return animate(self, out, **kwargs)
 

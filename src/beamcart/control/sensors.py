@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from .params import check_real
+from ..model.params import check_real
 
 __all__ = ["MAX_DELAY", "SIGNALS", "SensorReader", "Sensors"]
 

@@ -6,12 +6,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .params import supports
+from ..model.params import supports
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-    from .result import Result
+    from ..solvers.result import Result
 
 __all__ = [
     "content_limit",

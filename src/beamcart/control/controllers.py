@@ -31,13 +31,12 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .linear import MODELS
-from .motion import Motion
-from .params import GAIN_LIMIT, System, check_real
+from ..model.linear import MODELS
+from ..model.motion import Motion
+from ..model.params import GAIN_LIMIT, System, check_real
 from .tuning import TuningCurve, tune, tuning_curve
 
 __all__ = [
-    "CONTROLLERS",
     "ConstantGains",
     "Controller",
     "Gains",
@@ -46,7 +45,6 @@ __all__ = [
     "SampledController",
     "config_dict",
     "is_sampled",
-    "register_controller",
 ]
 
 
@@ -542,44 +540,3 @@ def schedule_from_targets(
         c = np.concatenate([c, tail], axis=0)
         breaks.append(max(t_end, last + 1.0))
     return np.asarray(breaks), np.ascontiguousarray(c)
-
-
-#: Controllers the config can build, by ``kind``: the one registry. Modules listed below this
-#: one in the pipeline order (``docs/architecture.md``) add theirs with
-#: :func:`register_controller` (``beamcart.response`` adds ``response_tuned``; ``beamcart.config``
-#: imports it, so every config sees the full registry).
-CONTROLLERS: dict[str, type] = {
-    cls.kind: cls for cls in (ConstantGains, InternalResonanceController)
-}
-
-
-def register_controller(cls: type) -> type:
-    """Add a controller class to :data:`CONTROLLERS` under its ``kind`` (idempotent).
-
-    Parameters
-    ----------
-    cls : type
-        A controller class with a ``kind`` class attribute and a ``to_dict`` method.
-
-    Returns
-    -------
-    type
-        ``cls`` (usable as a decorator).
-
-    Raises
-    ------
-    ValueError
-        If ``cls`` has no ``kind`` or another class is registered under it.
-    """
-    kind = getattr(cls, "kind", None)
-    if not isinstance(kind, str) or not kind:
-        raise ValueError(f"{cls!r} has no string class attribute 'kind'")
-    old = CONTROLLERS.get(kind)
-    same = old is not None and (old.__module__, old.__qualname__) == (
-        cls.__module__,
-        cls.__qualname__,
-    )  # a reloaded module registers its class again
-    if old is not None and not same:
-        raise ValueError(f"controller kind {kind!r} is already registered by {old!r}")
-    CONTROLLERS[kind] = cls
-    return cls

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from .params import check_real
+from ..model.params import check_real
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr

@@ -23,14 +23,15 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from .control import CONTROLLERS, ConstantGains, InternalResonanceController
-from .fileio import digest
-from .integrate import SolverOptions
-from .motion import MOTIONS, Motion, Trapezoid, motion_from_dict
-from .params import Initial, Physical, Scales, System
-from .response import DEFAULT_SENSORS
-from .result import Outputs, run_record
-from .sensors import Sensors
+from ..control.controllers import ConstantGains, InternalResonanceController
+from ..control.registry import CONTROLLERS
+from ..control.response import DEFAULT_SENSORS
+from ..control.sensors import Sensors
+from ..core.fileio import digest
+from ..model.motion import MOTIONS, Motion, Trapezoid, motion_from_dict
+from ..model.params import Initial, Physical, Scales, System
+from ..solvers.integrate import SolverOptions
+from ..solvers.result import Outputs, run_record
 
 __all__ = ["PLANT_KEYS", "ConfigError", "RunConfig", "dump_toml", "load_config", "parse_config"]
 
@@ -100,7 +101,7 @@ class RunConfig:
     @property
     def t_end(self) -> float:
         """Final time: ``solver.t_end`` or the end of the motion (100 for a cart at rest)."""
-        from .simulate import default_t_end
+        from ..solvers.simulate import default_t_end
 
         return self.solver.t_end if self.solver.t_end is not None else default_t_end(self.motion)
 
@@ -220,7 +221,7 @@ class RunConfig:
         -------
         Result
         """
-        from .simulate import simulate
+        from ..solvers.simulate import simulate
 
         r = simulate(
             self.plant_system,
@@ -267,9 +268,14 @@ class RunConfig:
         ValueError
             As :func:`beamcart.simulate.validate_inputs` and the controller's schedule.
         """
-        from .control import is_sampled
-        from .model import make_kernel
-        from .simulate import check_feasible, check_initial_state, initial_state, validate_inputs
+        from ..control.controllers import is_sampled
+        from ..model.kernel import make_kernel
+        from ..solvers.simulate import (
+            check_feasible,
+            check_initial_state,
+            initial_state,
+            validate_inputs,
+        )
 
         plant, ctl = self.plant_system, self.bound_controller
         t_end = validate_inputs(plant, self.motion, self.initial, self.solver, ctl)

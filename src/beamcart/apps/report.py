@@ -19,7 +19,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-from .fileio import atomic_write
+from ..core.fileio import atomic_write
 
 __all__ = ["write_report"]
 

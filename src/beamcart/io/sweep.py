@@ -51,8 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, RunConfig, parse_config, read_toml
-from .executors import (
+from ..core.executors import (
     EXECUTORS,
     INTERRUPTED_MESSAGE,
     check_workers,
@@ -60,8 +59,9 @@ from .executors import (
     run_items,
     stop_requested,
 )
-from .fileio import atomic_write, digest, write_text
-from .version import __version__
+from ..core.fileio import atomic_write, digest, write_text
+from ..core.version import __version__
+from .config import ConfigError, RunConfig, parse_config, read_toml
 
 __all__ = ["EXECUTORS", "Sweep", "SweepInterrupted", "load_sweep", "run_sweep"]
 
@@ -290,7 +290,7 @@ def _run_one(item: tuple[int, dict[str, Any]], runs_dir: str) -> dict[str, Any]:
 
     An interrupted run (SIGINT) raises KeyboardInterrupt and writes nothing.
     """
-    from . import metrics
+    from ..analysis import metrics
 
     index, cfg_dict = item
     t0 = time.perf_counter()

@@ -40,22 +40,23 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics, plots, spectral
-from .config import RunConfig
-from .control import ConstantGains, InternalResonanceController
-from .fileio import write_json
-from .integrate import SolverOptions
-from .linear import frequencies
-from .motion import ConstantDeceleration, Trapezoid
-from .params import Initial, System
-from .result import Result
-from .tuning import (
+from ..analysis import metrics, spectral
+from ..control.controllers import ConstantGains, InternalResonanceController
+from ..control.tuning import (
     TuningCurve,
     sweep_acceleration,
     sweep_mass,
     sweep_omega_q,
     tuning_curve,
 )
+from ..core.fileio import write_json
+from ..io.config import RunConfig
+from ..model.linear import frequencies
+from ..model.motion import ConstantDeceleration, Trapezoid
+from ..model.params import Initial, System
+from ..solvers.integrate import SolverOptions
+from ..solvers.result import Result
+from ..viz import plots
 
 __all__ = [
     "ANIMATIONS",
@@ -300,7 +301,7 @@ def _psd_caption(case: Case, sp: dict[str, Any]) -> str:
 def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
     import matplotlib.pyplot as plt
 
-    from .version import __version__
+    from ..core.version import __version__
 
     fig.savefig(
         out / f"{name}.png",
@@ -678,7 +679,7 @@ def _animations(
     results: dict[str, Result], cases: dict[str, Any], out: Path, st: Settings, say: Any
 ) -> dict[str, Any]:
     """GIFs of :data:`ANIMATIONS` (one exaggeration for all three: comparable side by side)."""
-    from .animate import animate, auto_exaggeration
+    from ..viz.animate import animate, auto_exaggeration
 
     amp = max(
         float(np.max(np.abs(x)))
@@ -726,7 +727,7 @@ STUDY_FIGURES = {
 
 def _docs_dir() -> Path | None:
     """Find the repository's docs/ folder beside the package (an editable install), if any."""
-    d = Path(__file__).resolve().parents[2] / "docs"
+    d = Path(__file__).resolve().parents[3] / "docs"
     return d if (d / "img").is_dir() and (d / "data").is_dir() else None
 
 
@@ -858,7 +859,7 @@ def reproduce(
     animations = _animations(results, cases, out, st, say)
     studies, study_captions = _studies(out, written)
     captions.update(study_captions)
-    from .version import __version__
+    from ..core.version import __version__
 
     summary: dict[str, Any] = {
         "beamcart_version": __version__,

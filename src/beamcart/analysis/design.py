@@ -49,13 +49,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.integrate import trapezoid
 
-from .control import InternalResonanceController, config_dict
-from .executors import INTERRUPTED_MESSAGE, check_workers, interruptible, run_items, stop_requested
-from .integrate import SolverOptions
+from ..control.controllers import InternalResonanceController, config_dict
+from ..core.executors import (
+    INTERRUPTED_MESSAGE,
+    check_workers,
+    interruptible,
+    run_items,
+    stop_requested,
+)
+from ..model.motion import Motion
+from ..model.params import Initial, System, check_real
+from ..solvers.integrate import SolverOptions
+from ..solvers.result import Result
 from .metrics import envelope, settling_time
-from .motion import Motion
-from .params import Initial, System, check_real
-from .result import Result
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
@@ -587,7 +593,7 @@ def check_constraints(constraints: Mapping[str, Any] | None) -> dict[str, float]
 
 def _design_point(item: tuple[int, dict[str, float], str], spec: dict[str, Any]) -> dict[str, Any]:
     """Simulate one design point (worker side) and evaluate it; Ctrl-C raises, unrecorded."""
-    from .simulate import simulate
+    from ..solvers.simulate import simulate
 
     index, x, stage = item
     t0 = time.perf_counter()
@@ -806,7 +812,7 @@ class GainDesign:
                     {"long_name": f"{ln} on the global grid", "units": un},
                 )
         ds = xr.Dataset(data, coords=coords)
-        from .version import __version__
+        from ..core.version import __version__
 
         ds.attrs.update(
             Conventions="CF-1.8",
@@ -1082,7 +1088,7 @@ def optimize_gains(
         raise ValueError(f"controller must be a controller dataclass instance, got {ctl!r}")
     b = check_design_bounds(bounds, ctl)
     lims = check_constraints(constraints)
-    from .simulate import default_t_end
+    from ..solvers.simulate import default_t_end
 
     if local == "auto":
         local = "cobyqa" if objective == "beam_energy" else "nelder-mead"

@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from . import metrics, spectral
-from .config import RunConfig, parse_config
-from .params import FORMULATIONS
+from ..analysis import metrics, spectral
+from ..io.config import RunConfig, parse_config
+from ..model.params import FORMULATIONS
 
 __all__ = ["CONTROLS", "DEFAULT_HOST", "build_app", "config_for", "figures", "run"]
 
@@ -314,7 +314,7 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
     from dash import Input, Output, State, dcc, html
 
     if base is None:
-        from .integrate import SolverOptions
+        from ..solvers.integrate import SolverOptions
         from .reproduce import CASES
 
         base = next(c for c in CASES if c.name == "set2").config(
@@ -433,7 +433,7 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
         prevent_initial_call=True,
     )
     def _movie(_clicks: int, *args: Any) -> Any:
-        from .animate import animate
+        from ..viz.animate import animate
 
         try:
             r = cache.get(config_for(base, values(*args)))

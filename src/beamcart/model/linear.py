@@ -739,7 +739,7 @@ class StateSpace:
         """
         import xarray as xr
 
-        from .version import __version__
+        from ..core.version import __version__
 
         one = {"units": "1"}
         lam = self.poles()
@@ -1071,7 +1071,7 @@ class FrequencyResponse:
         """
         import xarray as xr
 
-        from .version import __version__
+        from ..core.version import __version__
 
         scale = f"l / ({_INPUT_UNIT[self.input]})"
         what = f"{self.output} per unit {self.input}"

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import maximum_filter1d
 
-from .params import check_real
-from .result import Result
+from ..model.params import check_real
+from ..solvers.result import Result
 
 __all__ = [
     "ENVELOPE_TIMES",

@@ -34,7 +34,7 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 from scipy.integrate._ivp.rk import RK45 as _SciPyRK45
 from scipy.integrate._ivp.rk import RungeKutta
 
-from .model import (
+from ..model.kernel import (
     NO_REFCOUNT,
     STATUS_OK,
     KernelData,
@@ -43,7 +43,7 @@ from .model import (
     rhs_arrays,
     rhs_call,
 )
-from .params import check_real
+from ..model.params import check_real
 
 __all__ = [
     "BACKENDS",

@@ -35,13 +35,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .basis import basis_for
-from .fileio import atomic_write
-from .params import check_real, supports
+from ..core.fileio import atomic_write
+from ..model.basis import basis_for
+from ..model.params import check_real, supports
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .basis import ModeBasis
-    from .result import Result
+    from ..model.basis import ModeBasis
+    from ..solvers.result import Result
 
 __all__ = [
     "FORMATS",
@@ -593,7 +593,7 @@ class Movie:
 
 
 def _comment(result: Any) -> str:
-    from .version import __version__
+    from ..core.version import __version__
 
     return f"beamcart {__version__}; config sha256 {getattr(result, 'config_sha256', '')}"
 

@@ -47,10 +47,10 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .control import Gains, Measurement, register_controller
+from ..model.linear import MODELS
+from ..model.params import System, check_real
+from .controllers import Gains, Measurement
 from .estimate import DFTPeak, NotchFilter, SineFit, estimator_from_dict
-from .linear import MODELS
-from .params import System, check_real
 from .sensors import Sensors
 from .tuning import tune
 
@@ -472,6 +472,3 @@ class ResponseTunedController:
         if self.nominal is not None:
             out["model"] = self.nominal.to_dict()
         return out
-
-
-register_controller(ResponseTunedController)

@@ -62,21 +62,21 @@ from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 import numpy as np
 from numba import njit
 
-from .basis import cantilever, mode_table
-from .control import ConstantGains, is_sampled
-from .executors import deferred_interrupt
+from ..control.controllers import ConstantGains, is_sampled
+from ..core.executors import deferred_interrupt
+from ..model.basis import cantilever, mode_table
+from ..model.kernel import G_KP, G_KQ, NO_REFCOUNT, gain_pieces
+from ..model.motion import Motion
+from ..model.params import Initial, Scales, System, check_real
+from ..model.piecewise import pp_table
+from ..solvers.simulate import Y_LIMIT
 from .metrics import envelope as _metrics_envelope
-from .model import G_KP, G_KQ, NO_REFCOUNT, gain_pieces
-from .motion import Motion
-from .params import Initial, Scales, System, check_real
-from .piecewise import pp_table
-from .simulate import Y_LIMIT
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
     from matplotlib.figure import Figure
 
-    from .result import Result
+    from ..solvers.result import Result
 
 __all__ = [
     "INTEGRATORS",
@@ -2089,7 +2089,7 @@ class SlowFlowResult:
         """
         import xarray as xr
 
-        from .version import __version__
+        from ..core.version import __version__
 
         ts, sig = self.samples()
         r = _N_RES
@@ -2533,7 +2533,7 @@ def triad_at_rest(system: System, s: float, kdp: float = 0.0, kdq: float = 0.0) 
     -------
     Triad
     """
-    from .motion import Stationary
+    from ..model.motion import Stationary
 
     co = modal_coefficients(
         system, Stationary(s=float(s)), np.array([0.0, 1.0]), ConstantGains(kdp=kdp, kdq=kdq), 1.0

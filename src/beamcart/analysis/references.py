@@ -33,8 +33,8 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import brentq
 
-from .basis import cantilever
-from .params import check_real
+from ..model.basis import cantilever
+from ..model.params import check_real
 
 __all__ = [
     "den_hartog_fixed_points",

@@ -25,8 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .basis import ModeBasis, basis_for
-from .control import (
+from ..control.controllers import (
     ConstantGains,
     Controller,
     Gains,
@@ -35,7 +34,18 @@ from .control import (
     check_effective_stiffness,
     is_sampled,
 )
-from .executors import INTERRUPTED_MESSAGE, forward_interrupt
+from ..core.executors import INTERRUPTED_MESSAGE, forward_interrupt
+from ..model.basis import ModeBasis, basis_for
+from ..model.kernel import (
+    GAIN_CHANNELS,
+    MEASURE_FIELDS,
+    Kernel,
+    make_kernel,
+    measure_into,
+    static_state,
+)
+from ..model.motion import Motion
+from ..model.params import Initial, Scales, System, check_real
 from .integrate import (
     C_BUDGET,
     LANE_FIELDS,
@@ -56,16 +66,6 @@ from .integrate import (
     rk_sampled,
     scipy_solver_class,
 )
-from .model import (
-    GAIN_CHANNELS,
-    MEASURE_FIELDS,
-    Kernel,
-    make_kernel,
-    measure_into,
-    static_state,
-)
-from .motion import Motion
-from .params import Initial, Scales, System, check_real
 from .result import Result, SolverStats, run_digest
 
 __all__ = [
@@ -199,7 +199,7 @@ def validate_inputs(
                 raise ValueError(f"controller.{name} must be a method, got {controller!r}")
         try:
             d = controller.to_dict()
-            from .fileio import canonical_json
+            from ..core.fileio import canonical_json
 
             canonical_json(d)
         except Exception as exc:
@@ -239,8 +239,8 @@ def stiffest_rate(kernel: Kernel, t_end: float, sampled: bool = False) -> tuple[
     what : str
         Which term it is (for messages).
     """
-    from .model import P_WP2, P_WQ2
-    from .piecewise import pp_table
+    from ..model.kernel import P_WP2, P_WQ2
+    from ..model.piecewise import pp_table
 
     d = kernel.data
     cands = [(float(np.sqrt(np.max(d.stiff))), f"beam mode {d.stiff.size}")]
@@ -401,7 +401,7 @@ def check_initial_state(kernel: Kernel, y0: np.ndarray) -> None:
     try:
         kernel.rhs(0.0, y0)
     except FloatingPointError:
-        from .model import P_M, frame
+        from ..model.kernel import P_M, frame
 
         n = kernel.n_modes
         _, _, th, _, _, _ = frame(0.0, y0, kernel.data, kernel.work)
@@ -898,7 +898,7 @@ def _basis_record(kernel: Kernel, basis: Any) -> dict[str, Any] | None:
     """Describe a user basis for the run hash (None for the default clamped-free modes)."""
     if basis is None:
         return None
-    from .fileio import digest
+    from ..core.fileio import digest
 
     d = kernel.data
     return {
@@ -1493,7 +1493,7 @@ class ForceResponse:
         -------
         numpy.ndarray
         """
-        from .basis import beam_field
+        from ..model.basis import beam_field
 
         return beam_field(basis_for(self.system), self.alpha, x, derivative)
 
