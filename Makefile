@@ -3,8 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
-# numba's on-disk cache must live somewhere writable, inside the checkout.
-export NUMBA_CACHE_DIR := $(CURDIR)/.cache/numba
+# compiled code: beamcart's per-user cache (beamcart.core.jit; BEAMCART_CACHE_DIR overrides it)
 export MPLBACKEND := Agg
 
 .PHONY: install demo test test-all lint lint-check bench clean browser test-heavy

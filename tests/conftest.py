@@ -1,9 +1,10 @@
-"""Shared test set-up: numba's cache in a writable folder, a non-interactive matplotlib."""
+"""Shared test set-up: a non-interactive matplotlib.
+
+Compiled code goes where every entry point puts it (``beamcart.core.jit``: the per-user cache,
+or ``$BEAMCART_CACHE_DIR``), keyed by the hash of the sources, so the suite reuses what
+``make demo`` compiled and never loads code compiled from other sources.
+"""
 
 import os
-from pathlib import Path
 
-os.environ.setdefault(
-    "NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "numba")
-)
 os.environ.setdefault("MPLBACKEND", "Agg")

@@ -8,35 +8,9 @@ modules.
 
 from __future__ import annotations
 
+from .core import jit as _jit
 
-def _key_numba_cache() -> None:
-    """Give the compiled code a cache folder of its own per version of the package's sources.
-
-    numba keys a cached function on its own file only, but the compiled loop of ``integrate.py``
-    inlines the right-hand side of ``model.py``: after an edit of ``model.py`` alone the stale
-    loop would be loaded and run (found in issue #17's work: the step size collapsed). With
-    ``NUMBA_CACHE_DIR`` set (the Makefile sets it), the cache goes to a subfolder named by the
-    SHA-256 of every module's source, so any edit compiles afresh. Without it, numba keeps its
-    cache next to the sources, where an installation or upgrade rewrites every file anyway.
-    This runs before any compiled function is defined.
-    """
-    import hashlib
-    import os
-    from pathlib import Path
-
-    import numba.core.config
-
-    base = os.environ.get("NUMBA_CACHE_DIR")
-    if not base:
-        return
-    h = hashlib.sha256()
-    for f in sorted(Path(__file__).parent.rglob("*.py")):
-        h.update(f.relative_to(Path(__file__).parent).as_posix().encode())
-        h.update(f.read_bytes())
-    numba.core.config.CACHE_DIR = os.path.join(base, f"beamcart-{h.hexdigest()[:16]}")  # type: ignore[attr-defined]
-
-
-_key_numba_cache()
+_jit.install()  # numba's cache for beamcart's files (core/jit.py); before any compiled function
 
 from . import _moved
 
@@ -48,6 +22,7 @@ from .control.controllers import InternalResonanceController as InternalResonanc
 from .control.controllers import Measurement as Measurement
 from .control.controllers import SampledController as SampledController
 from .control.tuning import tune as tune
+from .core.memo import clear_caches as clear_caches
 from .core.version import __version__ as __version__
 from .model.basis import Basis as Basis
 from .model.basis import ModeBasis as ModeBasis
@@ -94,6 +69,7 @@ __all__ = [
     "Trapezoid",
     "__version__",
     "cantilever",
+    "clear_caches",
     "from_callable",
     "load",
     "simulate",

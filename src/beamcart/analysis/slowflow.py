@@ -55,7 +55,6 @@ import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
@@ -64,6 +63,7 @@ from numba import njit
 
 from ..control.controllers import ConstantGains, is_sampled
 from ..core.executors import deferred_interrupt
+from ..core.memo import Memo, memoize
 from ..model.basis import cantilever, mode_table
 from ..model.kernel import G_KP, G_KQ, NO_REFCOUNT, gain_pieces
 from ..model.motion import Motion
@@ -461,7 +461,7 @@ def modal_table(n: int = _N_RES) -> dict[str, Any]:
     }
 
 
-@cache
+@memoize("slowflow.table", 1)
 def load_table() -> dict[str, Any]:
     """Read the stored term table (:data:`TERMS_FILE`) once; no SymPy needed.
 
@@ -495,7 +495,7 @@ class _CompiledTable:
     columns: tuple[str, ...]
 
 
-@cache
+@memoize("slowflow.compiled_table", 1)
 def _compiled_table() -> _CompiledTable:
     tab = load_table()
     n = int(tab["modes"])
@@ -674,10 +674,10 @@ class ModalCoefficients:
         return np.concatenate(parts, axis=1)
 
 
-_SCHEDULES: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
-_SCHEDULES_MAX = 64
-_PATHS: dict[tuple[Any, ...], tuple[list[tuple[float, float]], np.ndarray, np.ndarray, _Path]] = {}
-_PATHS_MAX = 16
+#: Gain schedules per controller tuning and path (:func:`_schedule`).
+_SCHEDULES = Memo("slowflow.schedules", 64)
+#: Motion pieces, coefficient grid and modes along the path (:func:`_gain_table`).
+_PATHS = Memo("slowflow.paths", 16)
 
 
 def clear_cache() -> None:
@@ -728,13 +728,7 @@ def _schedule(
     key = _tuning_key(system, motion, ctl, t_end)
     if key is None:  # an unhashable controller
         return ctl.schedule(system, motion, t_end)
-    hit = _SCHEDULES.get(key)
-    if hit is None:
-        hit = ctl.schedule(system, motion, t_end)
-        if len(_SCHEDULES) >= _SCHEDULES_MAX:
-            _SCHEDULES.pop(next(iter(_SCHEDULES)))
-        _SCHEDULES[key] = hit
-    return hit
+    return _SCHEDULES.get_or_compute(key, lambda: ctl.schedule(system, motion, t_end))
 
 
 def _gain_table(
@@ -751,7 +745,7 @@ def _gain_table(
     return pp_table(gb, gc, np.ascontiguousarray(t, dtype=float))
 
 
-@cache
+@memoize("slowflow.basis", 16)
 def _basis(n: int) -> Any:
     """Return the cantilever basis (its roots found once per process)."""
     return cantilever(n)
@@ -1000,16 +994,15 @@ def _path_memo(
     gains are not part of the key, they enter afterwards (:func:`_coefficients_on`).
     """
     key = _tuning_key(system, motion, ctl, t_end)
-    hit = None if key is None else _PATHS.get((*key, float(coef_dt)))
-    if hit is None:
+
+    def compute() -> tuple[list[tuple[float, float]], np.ndarray, np.ndarray, _Path]:
         segs = _segments(motion, t_end)
         tc, seg_c, _, _ = _grid(segs, coef_dt, 1, 3)
-        hit = (segs, tc, seg_c, _path(system, motion, ctl, tc, t_end))
-        if key is not None:
-            if len(_PATHS) >= _PATHS_MAX:
-                _PATHS.pop(next(iter(_PATHS)))
-            _PATHS[(*key, float(coef_dt))] = hit
-    return hit
+        return (segs, tc, seg_c, _path(system, motion, ctl, tc, t_end))
+
+    if key is None:
+        return compute()
+    return _PATHS.get_or_compute((*key, float(coef_dt)), compute)
 
 
 def _gain_free(
@@ -1566,7 +1559,7 @@ MAX_SAMPLES = 2_000_000
 #: Most points of the coefficient grid (``t_end / coef_dt``; ~15 us each).
 MAX_COEF_POINTS = 50_000
 
-_KERNEL_ROWS: dict[tuple[bytes, int, str], tuple[np.ndarray, ...]] = {}
+_KERNEL_ROWS = Memo("slowflow.kernel_rows", 256)
 
 
 def _kernel_rows(rows: np.ndarray, nx: int, integrator: str) -> tuple[np.ndarray, ...]:
@@ -1581,7 +1574,8 @@ def _kernel_rows(rows: np.ndarray, nx: int, integrator: str) -> tuple[np.ndarray
     (:func:`_sf_rhs`).
     """
     key = (rows.tobytes(), nx, integrator)
-    if key not in _KERNEL_ROWS:
+    hit = _KERNEL_ROWS.get(key)
+    if hit is None:
         tab = _compiled_table()
         own = (
             (tab.f2[rows, 0] < 0)
@@ -1616,12 +1610,12 @@ def _kernel_rows(rows: np.ndarray, nx: int, integrator: str) -> tuple[np.ndarray
         nv = len(vecs)
         ip = np.where(sign > 0, vi, np.where(sign < 0, nv + vi, 2 * nv))
         pv = np.array(vecs, dtype=np.int64).reshape(nv, _N_RES)
-        if len(_KERNEL_ROWS) >= 256:
-            _KERNEL_ROWS.pop(next(iter(_KERNEL_ROWS)))
         quad = tab.f2[rows, 0] >= 0
         lin = ~quad & ~own  # the own rates are exact: they do not bound the step
-        _KERNEL_ROWS[key] = (own, quad, lin, eq, i1.astype(np.int64), i2.astype(np.int64), ip, pv)
-    return _KERNEL_ROWS[key]
+        hit = _KERNEL_ROWS.put(
+            key, (own, quad, lin, eq, i1.astype(np.int64), i2.astype(np.int64), ip, pv)
+        )
+    return hit
 
 
 _P = ParamSpec("_P")

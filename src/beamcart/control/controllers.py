@@ -31,6 +31,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from ..core.memo import Memo
 from ..model.linear import MODELS
 from ..model.motion import Motion
 from ..model.params import GAIN_LIMIT, System, check_real
@@ -483,22 +484,23 @@ class InternalResonanceController:
         return config_dict(self)
 
 
-_TARGET_CACHE: dict[tuple[Any, ...], Any] = {}
-_TARGET_CACHE_MAX = 64
+#: Tuning targets per controller tuning and path (:func:`cached_targets`).
+_TARGETS = Memo("control.targets", 64)
 
 
 def clear_target_cache() -> None:
     """Forget the cached tuning targets (benchmarks time a cold gain schedule with it)."""
-    _TARGET_CACHE.clear()
+    _TARGETS.clear()
 
 
 def cached_targets(
     key: tuple[Any, ...], system: System, motion: Motion, t_end: float, tuning: str, grid_dt: float
 ) -> Any:
     """Tuning targets per motion piece ``[(grid, omega_p*, omega_q*)]`` and the rest value."""
-    hit = _TARGET_CACHE.get(key)
-    if hit is not None:
-        return hit
+    return _TARGETS.get_or_compute(key, lambda: _targets(system, motion, t_end, tuning, grid_dt))
+
+
+def _targets(system: System, motion: Motion, t_end: float, tuning: str, grid_dt: float) -> Any:
     grids = tuning_grid(motion, t_end, grid_dt)
     pieces = []
     for g in grids:
@@ -508,11 +510,7 @@ def cached_targets(
     if not grids or t_end > motion.t_end:
         fin = tune(system, motion.position(motion.t_end if grids else 0.0), 0.0, 0.0, tuning)
         rest = (fin.omega_p, fin.omega_q)
-    value = (pieces, rest)
-    if len(_TARGET_CACHE) >= _TARGET_CACHE_MAX:
-        _TARGET_CACHE.pop(next(iter(_TARGET_CACHE)))
-    _TARGET_CACHE[key] = value
-    return value
+    return (pieces, rest)
 
 
 def schedule_from_targets(

@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..core.memo import Memo
 from ..model.params import check_real
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -213,17 +214,11 @@ class _Window:
         return float(w)
 
 
-_WINDOWS: dict[tuple[int, int, str], _Window] = {}
+_WINDOWS = Memo("estimate.windows", 32)
 
 
 def _window(n: int, harmonics: int, detrend: str) -> _Window:
-    key = (n, harmonics, detrend)
-    win = _WINDOWS.get(key)
-    if win is None:
-        if len(_WINDOWS) > 32:
-            _WINDOWS.clear()
-        win = _WINDOWS[key] = _Window(n, harmonics, detrend)
-    return win
+    return _WINDOWS.get_or_compute((n, harmonics, detrend), lambda: _Window(n, harmonics, detrend))
 
 
 def _check_band(band: Any, hi_limit: float, name: str = "band") -> tuple[float, float]:

@@ -47,6 +47,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from ..core.memo import Memo
 from ..model.linear import MODELS
 from ..model.params import System, check_real
 from .controllers import Gains, Measurement
@@ -112,7 +113,7 @@ class ModelTargets:
         return out[0], out[1], out[2]
 
 
-_TABLES: dict[tuple[Any, ...], ModelTargets] = {}
+_TABLES = Memo("response.model_targets", 32)
 
 
 def model_targets(model: System, tuning: str = "one_mode", n: int = TABLE_POINTS) -> ModelTargets:
@@ -146,10 +147,7 @@ def model_targets(model: System, tuning: str = "one_mode", n: int = TABLE_POINTS
         tu = tune(model, float(si), 0.0, 0.0, tuning)
         vals[i] = tu.omega_q, tu.omega3, tu.omega2
     table = ModelTargets(s, vals, tuning, CubicSpline(s, vals, axis=0, bc_type="not-a-knot"))
-    if len(_TABLES) > 32:
-        _TABLES.clear()
-    _TABLES[key] = table
-    return table
+    return _TABLES.put(key, table)
 
 
 class _RunState:

@@ -32,7 +32,6 @@ conventions are in ``docs/design.md``.
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -40,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import scipy.linalg
 
+from ..core.memo import memoize
 from .basis import basis_for, make_basis
 from .params import GAIN_LIMIT, System, check_real
 
@@ -771,7 +771,7 @@ class StateSpace:
         }
 
 
-@functools.cache
+@memoize("linear.mode_integrals", 64)
 def _mode_integrals(boundary: str, n: int) -> np.ndarray:
     """``int_0^1 phi_i dx`` of the first ``n`` modes of a support (Gauss-Legendre, cached)."""
     xg, wg = np.polynomial.legendre.leggauss(_QUAD_NODES)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 from fractions import Fraction as Fr
-from functools import cache
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -34,6 +33,7 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 from scipy.integrate._ivp.rk import RK45 as _SciPyRK45
 from scipy.integrate._ivp.rk import RungeKutta
 
+from ..core.memo import memoize
 from ..model.kernel import (
     NO_REFCOUNT,
     STATUS_OK,
@@ -202,7 +202,7 @@ class Tableau:
         return _loop_arrays(self)
 
 
-@cache  # a Tableau hashes by identity (eq=False)
+@memoize("integrate.stability_limits", 16)  # a Tableau hashes by identity (eq=False)
 def _stability_limits(tab: Tableau) -> tuple[float, float]:
     s = tab.stages
     eye, one = np.eye(s), np.ones(s)
@@ -252,7 +252,7 @@ class LoopTableau(NamedTuple):
     error_exponent: float
 
 
-@cache  # a Tableau hashes by identity (eq=False)
+@memoize("integrate.loop_arrays", 16)  # a Tableau hashes by identity (eq=False)
 def _loop_arrays(tab: Tableau) -> LoopTableau:
     s = tab.stages
     total = s + 1 + tab.extra_c.size
@@ -280,7 +280,7 @@ def _loop_arrays(tab: Tableau) -> LoopTableau:
     )
 
 
-@cache
+@memoize("integrate.rooted_trees", 16)
 def rooted_trees(order: int) -> tuple[tuple, ...]:
     """All rooted trees with ``order`` nodes, as sorted tuples of child subtrees."""
     if order == 1:

@@ -1,0 +1,98 @@
+"""Where numba keeps beamcart's compiled code: one per-user cache for every entry point.
+
+numba caches a compiled function next to its source (``__pycache__``) or in
+``NUMBA_CACHE_DIR``, and keys it on that one source file. Two things go wrong with that for
+beamcart (issue #22): the compiled loop of ``solvers/integrate.py`` inlines the right-hand side
+of ``model/kernel.py``, so after an edit of the kernel alone a stale loop would be loaded (found
+in issue #17's work: the step size collapsed); and a cache set only by the Makefile is not the
+one a new shell uses, so the first ``beamcart run`` after ``make demo`` compiled everything
+again (36 s).
+
+:func:`install` adds one cache locator to numba that answers for beamcart's own source files
+only (other packages' cached functions are untouched, and no numba setting changes). It puts
+beamcart's compiled code in::
+
+    <base>/numba-<version>-<sha256 of every module's source, 16 hex>/<subpackage>/
+
+where ``<base>`` is, in this order, ``$BEAMCART_CACHE_DIR``, ``$NUMBA_CACHE_DIR``,
+``$XDG_CACHE_HOME/beamcart``, ``~/.cache/beamcart``. Any edit of any module gives a new folder,
+so stale code is never loaded. When the folder cannot be written, numba's own locators apply.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+__all__ = ["cache_dir", "cache_root", "install", "source_hash"]
+
+#: The package folder (``src/beamcart``): the locator answers for files under it only.
+PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def source_hash(package: Path = PACKAGE) -> str:
+    """Return the SHA-256 (16 hex) of every ``.py`` file of the package, names included."""
+    h = hashlib.sha256()
+    for f in sorted(package.rglob("*.py")):
+        h.update(f.relative_to(package).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_root(environ: Any = None) -> Path:
+    """Return the base folder of the cache (see the module docstring for the order)."""
+    env = os.environ if environ is None else environ
+    for var in ("BEAMCART_CACHE_DIR", "NUMBA_CACHE_DIR"):
+        if env.get(var):
+            return Path(env[var]).expanduser()
+    xdg = env.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "beamcart"
+
+
+def cache_dir(environ: Any = None) -> Path:
+    """Return the folder of this version of the sources' compiled code."""
+    from .version import __version__
+
+    return cache_root(environ) / f"numba-{__version__}-{source_hash()}"
+
+
+def install() -> None:
+    """Give numba the locator for beamcart's files (once per process; before any ``@njit``)."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]
+    classes = impl._locator_classes
+    if any(getattr(c, "_beamcart", False) for c in classes):
+        return
+    folder = cache_dir()
+
+    class BeamcartCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+        """numba cache locator: beamcart's files, in :func:`cache_dir`."""
+
+        _beamcart = True
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            rel = Path(py_file).resolve().parent.relative_to(PACKAGE)
+            self._cache_path = str(folder / rel)
+
+        def get_cache_path(self) -> str:
+            return self._cache_path
+
+        def ensure_cache_path(self) -> None:
+            os.makedirs(self._cache_path, exist_ok=True)
+            tempfile.TemporaryFile(dir=self._cache_path).close()
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            try:
+                Path(py_file).resolve().relative_to(PACKAGE)
+            except ValueError:
+                return None  # not beamcart's: numba's own locators decide
+            return super().from_function(py_func, py_file)
+
+    classes.insert(0, BeamcartCacheLocator)
