@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 import beamcart as bc
-from beamcart.analysis import metrics
+from beamcart.analysis import metrics, spectral
 from beamcart.analysis.metrics import envelope, envelope_at, settling_time
 from beamcart.analysis.references import (
     exact_point_mass_frequencies,
@@ -333,7 +333,7 @@ def chapter4_table() -> str:
             f"{_pct(1 - f1['tip'])} and q {_pct(1 - f1['q'])} at odd k | yes |",
             "| Fig. 4.4: peaks are broad because the system is time-varying | whole-record PSD "
             f"({sp1['psd_segments']} Welch segments of {sp1['psd_nperseg']} points at dt "
-            f"{bc.spectral.THESIS_DT:g}, resolution {sp1['psd_resolution']:.3f} rad): lines "
+            f"{spectral.THESIS_DT:g}, resolution {sp1['psd_resolution']:.3f} rad): lines "
             f"smeared over the sweep of Omega_3 from {w3hi:.2f} to {w3lo:.2f}, so `summary.json` "
             "labels no whole-record peak by a harmonic (only peaks above "
             f"{sp1['peak_threshold']:g} of the largest are listed); beam modes 2, 3 sweep "

@@ -163,7 +163,9 @@ def test_the_checker_finds_a_deliberately_bad_import(tmp_path, file, line, expec
     path = tree / file
     path.write_text(path.read_text() + f"\n\ndef _bad():\n    {line}\n")
     found = violations(tree, DOC.read_text())
-    assert any(file.replace("/", ".").removesuffix(".py") in v and expect in v for v in found), found
+    assert any(file.replace("/", ".").removesuffix(".py") in v and expect in v for v in found), (
+        found
+    )
 
 
 def test_the_checker_finds_an_undocumented_module(tmp_path):

@@ -8,6 +8,7 @@ import pytest
 from scipy.integrate import trapezoid
 
 import beamcart as bc
+from beamcart.analysis import metrics
 from beamcart.analysis.design import (
     THESIS_GAINS,
     check_constraints,
@@ -116,11 +117,11 @@ def test_evaluate_defines_each_quantity_as_documented(short_run):
     # actuator force m (K q - K_d q') with the constant gains of the run
     assert ev["force_q"] == pytest.approx(np.max(np.abs(1.0 * (3.0 * r.q - 0.2 * r.qdot))))
     assert ev["force_p"] == pytest.approx(np.max(np.abs(1.0 * (5.0 * r.p - 0.3 * r.pdot))))
-    env = bc.metrics.envelope(r.t, r.tip)
+    env = metrics.envelope(r.t, r.tip)
     assert ev["tip_envelope"] == env[np.argmin(np.abs(r.t - 10.0))]
     assert ev["complete"]
     # the tip has not settled within 20 time units: capped at t_end and flagged
-    st = bc.metrics.settling_time(r.t, r.tip)
+    st = metrics.settling_time(r.t, r.tip)
     assert (ev["settling"], ev["settled"]) == ((20.0, False) if st is None else (st, True))
     assert math.isnan(evaluate(r, objective_time=50.0)["tip_envelope"])  # past the record
 

@@ -73,7 +73,7 @@ def test_the_main_handler_sets_the_flag_even_where_it_does_not_raise():
 def test_simulate_records_a_sigint_that_lands_in_a_cache_callback_and_stops_at_its_next_check():
     import importlib
 
-    sim = importlib.import_module("beamcart.simulate")
+    sim = importlib.import_module("beamcart.solvers.simulate")
 
     f = _frame_in(_LLVMLITE_EE, "_raw_object_cache_getbuffer")
     with sim._sigint_seen() as seen:  # Python's default handler underneath

@@ -333,16 +333,17 @@ def test_memoised_path_gives_the_cold_result_in_a_velocity_gain_sweep():
     args = (cfg.plant_system, cfg.motion, cfg.initial)
     sf.clear_cache()
     sf.solve(*args, ctl, cfg.t_end)
-    paths = dict(sf._PATHS)
+    paths = sf._PATHS.snapshot()
     for kdp, kdq in [(0.0, 0.0), (0.5 * ctl.kdp, 2.0 * ctl.kdq + 0.01)]:
         c = dataclasses.replace(ctl, kdp=kdp, kdq=kdq)
         for damped_rates in (False, True):
             warm = sf.solve(*args, c, cfg.t_end, damped_rates=damped_rates)
-            assert sf._PATHS.keys() == paths.keys()
-            assert all(sf._PATHS[k][3] is v[3] for k, v in paths.items())  # reused, not rebuilt
+            assert sf._PATHS.snapshot().keys() == paths.keys()
+            now = sf._PATHS.snapshot()
+            assert all(now[k][3] is v[3] for k, v in paths.items())  # reused, not rebuilt
             sf.clear_cache()
             cold = sf.solve(*args, c, cfg.t_end, damped_rates=damped_rates)
-            paths = dict(sf._PATHS)
+            paths = sf._PATHS.snapshot()
             assert warm.step == cold.step
             assert np.array_equal(warm.A, cold.A) and np.array_equal(warm.theta, cold.theta)
             assert np.array_equal(warm.envelope("tip"), cold.envelope("tip"))

@@ -12,31 +12,66 @@ again (36 s).
 only (other packages' cached functions are untouched, and no numba setting changes). It puts
 beamcart's compiled code in::
 
-    <base>/numba-<version>-<sha256 of every module's source, 16 hex>/<subpackage>/
+    <base>/numba-<version>-<sha256 of the compiled code's sources, 16 hex>/<subpackage>/
 
 where ``<base>`` is, in this order, ``$BEAMCART_CACHE_DIR``, ``$NUMBA_CACHE_DIR``,
-``$XDG_CACHE_HOME/beamcart``, ``~/.cache/beamcart``. Any edit of any module gives a new folder,
-so stale code is never loaded. When the folder cannot be written, numba's own locators apply.
+``$XDG_CACHE_HOME/beamcart``, ``~/.cache/beamcart``. The hash covers every module compiled code
+can depend on (:func:`compiled_sources`), so an edit of any of them gives a new folder and
+stale code is never loaded; an edit of the CLI or of the docs keeps the compiled code. When the
+folder cannot be written, numba's own locators apply.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["cache_dir", "cache_root", "install", "source_hash"]
+__all__ = ["cache_dir", "cache_root", "compiled_sources", "install", "source_hash"]
 
 #: The package folder (``src/beamcart``): the locator answers for files under it only.
 PACKAGE = Path(__file__).resolve().parents[1]
 
 
+_IMPORT = re.compile(r"^\s*from (\.+)([\w.]*) import (?:\(([^)]*)\)|([\w, ]+))", re.M)
+_USES_NUMBA = re.compile(r"^\s*(?:import numba|from numba)", re.M)
+
+
+def compiled_sources(package: Path = PACKAGE) -> list[Path]:
+    """Return the modules compiled code can depend on: those using numba, and what they import.
+
+    numba freezes the global values a compiled function reads and inlines the compiled
+    functions it calls, so its code depends on every beamcart module reachable through the
+    imports of a module that compiles (relative imports, followed to a fixed point). An edit
+    elsewhere (the CLI, the docs) keeps the compiled code.
+    """
+    files = sorted(package.rglob("*.py"))
+    todo = [f for f in files if _USES_NUMBA.search(f.read_text())]
+    seen: set[Path] = set()
+    while todo:
+        f = todo.pop()
+        if f in seen:
+            continue
+        seen.add(f)
+        for dots, mod, grouped, plain in _IMPORT.findall(f.read_text()):
+            names = grouped or plain
+            base = f.parent
+            for _ in range(len(dots) - 1):
+                base = base.parent
+            target = base.joinpath(*mod.split(".")) if mod else base
+            cands = [target.with_suffix(".py"), target / "__init__.py"]
+            cands += [target / f"{n.strip().split(' as ')[0]}.py" for n in names.split(",")]
+            todo += [c for c in cands if c.is_file() and c not in seen]
+    return sorted(seen)
+
+
 def source_hash(package: Path = PACKAGE) -> str:
-    """Return the SHA-256 (16 hex) of every ``.py`` file of the package, names included."""
+    """Return the SHA-256 (16 hex) of :func:`compiled_sources`, their names included."""
     h = hashlib.sha256()
-    for f in sorted(package.rglob("*.py")):
+    for f in compiled_sources(package):
         h.update(f.relative_to(package).as_posix().encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]

@@ -89,6 +89,11 @@ class Memo:
             self._data.clear()
             self.hits = self.misses = 0
 
+    def snapshot(self) -> dict[Hashable, Any]:
+        """Return a copy of the table (oldest first), without marking anything used."""
+        with self._lock:
+            return dict(self._data)
+
     def __len__(self) -> int:
         return len(self._data)
 
