@@ -88,9 +88,12 @@ def pp_table(breaks: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarra
     numpy.ndarray
         Shape ``(3, len(t), channels)``: values, first and second derivatives.
     """
-    out = np.empty((3, t.size, coeffs.shape[2]))
-    tmp = np.empty((3, coeffs.shape[2]))
+    nc = coeffs.shape[2]
+    out = np.empty((3, t.size, nc))
+    tmp = np.empty((3, nc))
     for a in range(t.size):
         pp_eval(breaks, coeffs, t[a], tmp)
-        out[:, a, :] = tmp
+        for i in range(3):  # element by element: a slice assignment compiles numba's
+            for c in range(nc):  # shape-mismatch error path (~2 s of a cold run's compile)
+                out[i, a, c] = tmp[i, c]
     return out
