@@ -1,8 +1,10 @@
 """The gain design of Set 2 (issue #11): optimum, dense check grid, stroke limits, detuning.
 
 Every number of docs/design.md's along-the-traverse sections comes from here. The studies run
-once (``--run``, ~10 min on 2 cores) and store their results in ``docs/data/design_set2.json``;
-the page's generated blocks are rendered from that file (``--write``), and
+once (``--run``, ~10 min on 2 cores) and store their results in ``design_set2.json`` of
+:data:`beamcart.apps.reproduce.STUDIES` (``src/beamcart/apps/studies``: package data, since the
+reproduction's report shows the figures too); the page's generated blocks are rendered from that
+file (``--write``), and
 ``tests/test_design_doc.py`` fails when the page and the file disagree, or (``-m slow``) when a
 fresh simulation of the optimum and of the thesis's gain pairs differs from the file.
 
@@ -28,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from beamcart.analysis.design import GainDesign, optimize_gains
+from beamcart.apps.reproduce import STUDIES
 from beamcart.io.config import load_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -35,8 +38,8 @@ import docblocks  # the scripts next to this one
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "design.md"
-DATA = ROOT / "docs" / "data" / "design_set2.json"
-FIG = ROOT / "docs" / "img"
+DATA = STUDIES / "design_set2.json"
+FIG = STUDIES  # the page's figures, shown by the reproduction's report too
 BOUNDS = {"kdp": (0.0, 3.0), "kdq": (0.0, 3.0)}
 GRID = 9  # global stage of the design
 DENSE = 41  # the check grid (issue: at least 41 x 41)
@@ -372,10 +375,10 @@ def load() -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", action="store_true", help="recompute docs/data/design_set2.json")
+    ap.add_argument("--run", action="store_true", help="recompute the stored design_set2.json")
     ap.add_argument("--write", action="store_true", help="rewrite the blocks of docs/design.md")
     ap.add_argument("--check", action="store_true", help="compare the page with the JSON")
-    ap.add_argument("--figures", action="store_true", help="redraw docs/img/design_*.png")
+    ap.add_argument("--figures", action="store_true", help="redraw the stored design_*.png")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     args = ap.parse_args(argv)
     if args.run:

@@ -1,9 +1,9 @@
 """docs/design.md quotes what examples/design_set2.py and classical_limits.py compute (#11).
 
-The studies take ~10 minutes, so they run once (``--run``) into ``docs/data/design_set2.json``;
-the page's blocks are rendered from that file. The fast test fails when the page and the file
-disagree; the slow one re-simulates the optimum and the thesis's gain pairs and compares their
-objectives and metrics with the file.
+The studies take ~10 minutes, so they run once (``--run``) into
+``src/beamcart/apps/studies/design_set2.json``; the page's blocks are rendered from that file.
+The fast test fails when the page and the file disagree; the slow one re-simulates the optimum
+and the thesis's gain pairs and compares their objectives and metrics with the file.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ cl = _load_named("classical_limits")
 def test_design_doc_blocks_render_the_stored_results(name):
     body = ds2.BLOCKS[name](ds2.load())
     assert ds2.doc_block(name) == body, (
-        f"docs/design.md block {name!r} differs from docs/data/design_set2.json; "
+        f"docs/design.md block {name!r} differs from its stored design_set2.json; "
         "rewrite it with `examples/design_set2.py --write` after checking why"
     )
 

@@ -184,3 +184,19 @@ def test_psd_caption_names_the_markings_drawn():
     assert "No harmonic lines" in cap and "dotted" not in cap and "mode 2 22.03-22.40" in cap
     cap = _psd_caption(CASES[1], {**sp, "harmonic_lines": True})
     assert "odd dotted, even dashed" in cap
+
+
+def test_study_figures_and_numbers_come_from_the_package(tmp_path):
+    # package data (beamcart/apps/studies), so an installed wheel shows them as a clone does
+    import beamcart
+    from beamcart.apps.reproduce import STUDIES, STUDY_FIGURES, _studies
+
+    assert STUDIES.resolve().is_relative_to(Path(beamcart.__file__).resolve().parent)
+    written: list[str] = []
+    info, captions = _studies(tmp_path, written)
+    assert info["included"], info
+    assert written == list(STUDY_FIGURES) and set(captions) == set(STUDY_FIGURES)
+    for name, (img, _data) in STUDY_FIGURES.items():
+        assert (tmp_path / f"{name}.png").read_bytes() == (STUDIES / img).read_bytes()
+    assert info["design"]["source"].startswith("beamcart/apps/studies/")
+    assert set(info["robustness"]["tip_env_200_no_noise"]) >= {"model-tuned@0.8", "oracle@0.8"}

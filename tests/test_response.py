@@ -337,7 +337,7 @@ def test_the_committed_sweep_spec_is_the_generated_one():
 @pytest.mark.parametrize("name", list(study.BLOCKS))
 def test_doc_blocks_render_the_stored_study(name):
     assert study.doc_block(name) == study.BLOCKS[name](study.load()), (
-        f"docs/response_tuning.md block {name!r} differs from docs/data/robustness.json; "
+        f"docs/response_tuning.md block {name!r} differs from its stored robustness.json; "
         "rewrite with `examples/robustness_study.py --write` after checking why"
     )
 

@@ -191,9 +191,9 @@ def _studies(out: Path, summary: dict[str, Any]) -> list[str]:
     parts.append(
         "<p>From the studies of <code>docs/design.md</code> (optimal damping gains under stroke "
         "limits, <code>beamcart design</code>) and <code>docs/response_tuning.md</code> (tuning "
-        'from the measured tip frequency, <code>kind = "response_tuned"</code>); the figures '
-        "are those of the repository's <code>docs/img</code>, their numbers (in "
-        "<code>summary.json</code>, <code>studies</code>) from <code>docs/data</code>.</p>"
+        'from the measured tip frequency, <code>kind = "response_tuned"</code>): their stored '
+        "figures and results, shipped with beamcart (<code>beamcart/apps/studies</code>; the "
+        "numbers quoted are in <code>summary.json</code>, <code>studies</code>).</p>"
     )
     return parts + [_figure(out, n, summary) for n in names]
 

@@ -8,8 +8,8 @@ ratios, given only as lower bounds where the tuned envelope is below the floor; 
 checks, with whole-record peaks listed above :data:`beamcart.spectral.PEAK_THRESHOLD` of the
 largest and labelled by harmonics only when Omega_3 stays within the resolution) and
 ``report.html`` (self-contained), with GIF animations of sets 1, 2 and Set 2's damping
-detuned side by side (``anim_*.gif``, :data:`ANIMATIONS`) and, from an editable install, the
-figures of the gain design and the robustness study (:data:`STUDY_FIGURES`).
+detuned side by side (``anim_*.gif``, :data:`ANIMATIONS`) and the figures of the gain design and
+the robustness study (:data:`STUDY_FIGURES`, shipped in :data:`STUDIES`).
 :func:`run_cases`, :func:`chapter3` and :func:`suppression_summary` give the same numbers
 without the figures (``examples/validation_tables.py`` quotes them in ``docs/validation.md``).
 ``quick`` keeps every figure and case but uses shorter FFTs and the default tolerance; the full
@@ -714,9 +714,15 @@ def _animations(
     return entries
 
 
-#: Figures of the gain design (docs/design.md) and the response-tuning robustness study
-#: (docs/response_tuning.md), copied from the repository's docs/img with their numbers from
-#: docs/data: report figure name -> (image, data file).
+#: The stored results and figures of the gain design (``docs/design.md``) and of the
+#: response-tuning robustness study (``docs/response_tuning.md``), shipped as package data: the
+#: one copy, which ``examples/design_set2.py`` and ``examples/robustness_study.py`` write and the
+#: docs show. The studies take minutes (their wall times are in the data), so the reproduction
+#: quotes them rather than running them.
+STUDIES = Path(__file__).with_name("studies")
+
+#: Figures of the two studies in the report: report figure name -> (image, data file), both in
+#: :data:`STUDIES`.
 STUDY_FIGURES = {
     "study_design_landscape": ("design_landscape.png", "design_set2.json"),
     "study_design_landscape_settling": ("design_landscape_settling.png", "design_set2.json"),
@@ -725,34 +731,21 @@ STUDY_FIGURES = {
 }
 
 
-def _docs_dir() -> Path | None:
-    """Find the repository's docs/ folder beside the package (an editable install), if any."""
-    d = Path(__file__).resolve().parents[3] / "docs"
-    return d if (d / "img").is_dir() and (d / "data").is_dir() else None
-
-
 def _studies(out: Path, written: list[str]) -> tuple[dict[str, Any], dict[str, str]]:
-    """Copy the study figures into ``out`` and take their numbers from docs/data."""
+    """Copy the study figures of :data:`STUDIES` into ``out``; take their numbers from its data."""
     import json
     import shutil
 
-    docs = _docs_dir()
-    if docs is None:
-        why = (
-            "the repository's docs/ folder is not beside the package (an installed wheel): see "
-            "docs/design.md and docs/response_tuning.md"
-        )
-        return {"included": False, "why": why}, {}
-    info: dict[str, Any] = {"included": True}
     try:
-        design = json.loads((docs / "data" / "design_set2.json").read_text())
-        robust = json.loads((docs / "data" / "robustness.json").read_text())
+        design = json.loads((STUDIES / "design_set2.json").read_text(encoding="utf-8"))
+        robust = json.loads((STUDIES / "robustness.json").read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        return {"included": False, "why": f"cannot read docs/data ({exc})"}, {}
+        return {"included": False, "why": f"cannot read the stored studies ({exc})"}, {}
+    info: dict[str, Any] = {"included": True}
     opt, ref = design["optimum"]["at"], design["references"]["set2"]
     sett = design["settling_design"]["at"]
     info["design"] = {
-        "source": "docs/data/design_set2.json (examples/design_set2.py)",
+        "source": "beamcart/apps/studies/design_set2.json (examples/design_set2.py)",
         "optimum_beam_energy": {k: opt[k] for k in ("kdp", "kdq", "beam_energy", "settling")},
         "set2": {k: ref[k] for k in ("kdp", "kdq", "beam_energy", "settling")},
         "optimum_settling": {k: sett[k] for k in ("kdp", "kdq", "beam_energy", "settling")},
@@ -764,7 +757,7 @@ def _studies(out: Path, written: list[str]) -> tuple[dict[str, Any], dict[str, s
         if r["stiffness_scale"] in (0.8, 1.0)
     }
     info["robustness"] = {
-        "source": "docs/data/robustness.json (examples/robustness_study.py)",
+        "source": "beamcart/apps/studies/robustness.json (examples/robustness_study.py)",
         "tip_env_200_no_noise": env,
     }
     d, rb = info["design"], info["robustness"]["tip_env_200_no_noise"]
@@ -795,7 +788,7 @@ def _studies(out: Path, written: list[str]) -> tuple[dict[str, Any], dict[str, s
         ),
     }
     for name, (img, _data) in STUDY_FIGURES.items():
-        shutil.copyfile(docs / "img" / img, out / f"{name}.png")
+        shutil.copyfile(STUDIES / img, out / f"{name}.png")
         written.append(name)
     return info, captions
 
