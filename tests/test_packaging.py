@@ -3,7 +3,9 @@
 The library reads no file of the repository (``docs/architecture.md``, "Data the library
 ships"): an AST scan of ``src/beamcart`` fails on a module that names the repository's ``docs/``
 folder as a path or walks out of the package from ``__file__`` to find it, and the scan is
-itself tested on the code it replaced.
+itself tested on the code it replaced. ``LICENSE``, ``CHANGELOG.md`` and ``CITATION.cff`` exist
+and agree with ``pyproject.toml`` and ``beamcart.__version__``; the extras do not repeat each
+other and every requirement has a lower bound.
 """
 
 from __future__ import annotations
@@ -157,3 +159,67 @@ def test_the_docs_keep_no_second_copy_of_the_stored_studies():
     for f in STUDIES.iterdir():
         assert not (ROOT / "docs" / "data" / f.name).exists(), f.name
         assert not (ROOT / "docs" / "img" / f.name).exists(), f.name
+
+
+# --------------------------------------------------------------------------- packaging files
+def test_license_changelog_and_citation_exist():
+    for name in ("LICENSE", "CHANGELOG.md", "CITATION.cff"):
+        assert (ROOT / name).is_file(), name
+
+
+def test_the_license_text_is_the_one_pyproject_declares():
+    project = PYPROJECT["project"]
+    lines = (ROOT / "LICENSE").read_text(encoding="utf-8").splitlines()
+    assert lines[0] == f"{project['license']} License"
+    assert "the beamcart developers" in lines[2]
+    assert project["license-files"] == ["LICENSE"]
+    # the SPDX string needs setuptools 77 (PEP 639)
+    assert "setuptools>=77" in PYPROJECT["build-system"]["requires"]
+
+
+def _cff_field(text: str, key: str) -> str:
+    m = re.search(rf'^{key}:\s*"?([^"\n]*?)"?\s*$', text, re.M)
+    assert m, key
+    return m.group(1)
+
+
+def test_citation_names_this_version_and_the_thesis():
+    text = (ROOT / "CITATION.cff").read_text(encoding="utf-8")
+    assert _cff_field(text, "cff-version") == "1.2.0"
+    assert _cff_field(text, "version") == beamcart.__version__
+    assert _cff_field(text, "license") == PYPROJECT["project"]["license"]
+    assert _cff_field(text, "title") == PYPROJECT["project"]["name"]
+    refs = text[text.index("\nreferences:") :]
+    assert "type: thesis" in refs
+    assert "Vibration Suppression in a Traversing Mass Cantilever Beam System" in refs
+
+
+def test_the_changelog_has_a_section_for_this_version():
+    text = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
+    assert f"## [{beamcart.__version__}]" in text
+
+
+# --------------------------------------------------------------------------- requirements
+def _name(req: str) -> str:
+    return re.split(r"[\[<>=!~; ]", req, maxsplit=1)[0].lower()
+
+
+def test_every_requirement_has_a_lower_bound():
+    project = PYPROJECT["project"]
+    reqs = list(project["dependencies"])
+    for extra in project["optional-dependencies"].values():
+        reqs += [r for r in extra if _name(r) != "beamcart"]
+    reqs += PYPROJECT["build-system"]["requires"]
+    for r in reqs:
+        assert ">=" in r, r
+
+
+def test_the_test_extra_names_the_other_extras_instead_of_repeating_them():
+    extras = PYPROJECT["project"]["optional-dependencies"]
+    test = extras["test"]
+    (self_ref,) = [r for r in test if _name(r) == "beamcart"]
+    others = set(extras) - {"test"}
+    assert set(re.search(r"\[(.*)\]", self_ref).group(1).split(",")) == others
+    repeated = {_name(r) for r in test} & {_name(r) for e in others for r in extras[e]}
+    assert not repeated, repeated
+    assert {"sympy", "mpmath"} == {_name(r) for r in extras["derive"]}
