@@ -9,7 +9,7 @@ controller's tuning targets cached -- ``beamcart.control`` caches them for both)
 
 * ``full``: ``beamcart.simulate`` (it builds the gain schedule from the cached targets on
   every call);
-* ``slow``: ``beamcart.slowflow.solve`` -- modes and coefficients along the path, the
+* ``slow``: ``beamcart.analysis.slowflow.solve`` -- modes and coefficients along the path, the
   modulation equations integrated over the whole traverse (amplitudes and phases); it memoises
   the gain schedule and the modes on the coefficient grid per controller tuning and path,
   since the velocity gains enter only afterwards (a sweep over K_dp, K_dq reuses them; the
@@ -22,8 +22,9 @@ controller's tuning targets cached -- ``beamcart.control`` caches them for both)
 largest kept phase rate, the largest linear rate left to the RK4 stages -- under the default
 Lawson integrator not the modes' own damping, which is integrated exactly -- and the coupling at
 the initial amplitude), the number of steps and the best-of-``--repeat`` time of the compiled
-kernel (``slowflow._sf_run``: Lawson RK4 with the coefficients interpolated inside) alone, with
-the arguments ``solve`` gave it, and the full model's accepted steps.
+kernel (``slowflow.kernel.sf_run``: Lawson RK4 with the coefficients interpolated inside)
+alone, with the arguments ``solve`` gave it (caught through ``slowflow.traverse.sf_run``, the
+name ``solve`` calls), and the full model's accepted steps.
 
 Exit status 0 when ``full / slow >= 100`` for every case.
 """
@@ -40,6 +41,7 @@ from typing import Any
 
 import beamcart as bc
 from beamcart.analysis import slowflow as sf
+from beamcart.analysis.slowflow import traverse
 from beamcart.io.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,17 +88,17 @@ def breakdown(name: str, repeat: int, integrator: str = "lawson") -> dict[str, A
     cfg = load_config(ROOT / "examples" / f"{name}.toml")
     a = (cfg.plant_system, cfg.motion, cfg.initial, cfg.bound_controller, cfg.t_end)
     calls: list[tuple] = []
-    run = sf._sf_run
+    run = traverse.sf_run
 
     def spy(*args):  # the kernel's arguments, as solve passes them
         calls.append(args)
         return run(*args)
 
-    sf._sf_run = spy
+    traverse.sf_run = spy
     try:
         r = sf.solve(*a, integrator=integrator)
     finally:
-        sf._sf_run = run
+        traverse.sf_run = run
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()

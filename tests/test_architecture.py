@@ -2,7 +2,7 @@
 
 Issues #9 and #22. The order is read from ``docs/architecture.md`` (the one place it is
 written): the subpackages in layer order, inside each its modules in order, and inside a nested
-subpackage its own modules in order, one level deeper. Every module of
+subpackage (``analysis/slowflow/``) its own modules in order, one level deeper. Every module of
 ``src/beamcart`` appears there once. A module may import any module of a lower layer and, inside
 each package that holds it, the units listed above its own: a nested subpackage is one unit of
 its parent (its siblings relate to it as to a module), and its modules follow the same rule among
@@ -200,6 +200,7 @@ def test_every_layer_and_module_is_documented_once():
         "io",
         "apps",
     ]
+    assert [p for p, _ in order if "/" in p] == ["analysis/slowflow"]
     assert {p: sorted(m) for p, m in order} == modules(PKG)
 
 
@@ -213,6 +214,15 @@ def test_every_layer_and_module_is_documented_once():
         ("analysis/metrics.py", "from ..apps.cli import main", "must not import the CLI"),
         ("control/tuning.py", "from ..model.kernel import _cholesky_solve", "private name"),
         ("viz/plots.py", "from beamcart.io.config import RunConfig", "upward"),
+        # the nested subpackage: its modules among themselves, against its package's __init__,
+        # and as one unit of analysis/ for the modules listed above it there
+        ("analysis/slowflow/engine.py", "from .triad import Triad", "listed below it"),
+        ("analysis/slowflow/kernel.py", "from . import solve", "listed below it"),
+        ("analysis/slowflow/table.py", "from ...io.config import RunConfig", "upward"),
+        ("analysis/slowflow/triad.py", "from .coefficients import _PATHS", "private name"),
+        ("analysis/metrics.py", "from .slowflow.table import load_table", "listed below it"),
+        ("analysis/spectral.py", "from . import slowflow", "listed below it"),
+        ("analysis/design.py", "from beamcart.analysis.slowflow import solve", "listed below it"),
     ],
 )
 def test_the_checker_finds_a_deliberately_bad_import(tmp_path, file, line, expect):
@@ -231,11 +241,13 @@ def test_the_checker_finds_an_undocumented_module(tmp_path):
     shutil.copytree(PKG, tree, ignore=shutil.ignore_patterns("__pycache__"))
     (tree / "analysis" / "newthing.py").write_text('"""x."""\n')
     (tree / "stray.py").write_text('"""x."""\n')
+    (tree / "analysis" / "slowflow" / "nested.py").write_text('"""x."""\n')
     (tree / "model" / "newpkg").mkdir()
     (tree / "model" / "newpkg" / "__init__.py").write_text('"""x."""\n')
     found = violations(tree, DOC.read_text())
     assert any("analysis/" in v and "newthing" in v for v in found), found
     assert any("outside any subpackage" in v for v in found), found
+    assert any("analysis/slowflow/" in v and "nested" in v for v in found), found
     assert any("model/newpkg" in v for v in found), found
 
 

@@ -20,6 +20,8 @@ from scipy.integrate import solve_ivp
 import beamcart as bc
 from beamcart.analysis import slowflow as sf
 from beamcart.analysis.metrics import envelope
+from beamcart.analysis.slowflow import coefficients as sf_coef
+from beamcart.analysis.slowflow import table as sf_table
 from beamcart.control.tuning import tune
 from beamcart.io.config import load_config
 from beamcart.model.kernel import make_kernel
@@ -333,17 +335,17 @@ def test_memoised_path_gives_the_cold_result_in_a_velocity_gain_sweep():
     args = (cfg.plant_system, cfg.motion, cfg.initial)
     sf.clear_cache()
     sf.solve(*args, ctl, cfg.t_end)
-    paths = sf._PATHS.snapshot()
+    paths = sf_coef._PATHS.snapshot()
     for kdp, kdq in [(0.0, 0.0), (0.5 * ctl.kdp, 2.0 * ctl.kdq + 0.01)]:
         c = dataclasses.replace(ctl, kdp=kdp, kdq=kdq)
         for damped_rates in (False, True):
             warm = sf.solve(*args, c, cfg.t_end, damped_rates=damped_rates)
-            assert sf._PATHS.snapshot().keys() == paths.keys()
-            now = sf._PATHS.snapshot()
+            assert sf_coef._PATHS.snapshot().keys() == paths.keys()
+            now = sf_coef._PATHS.snapshot()
             assert all(now[k][3] is v[3] for k, v in paths.items())  # reused, not rebuilt
             sf.clear_cache()
             cold = sf.solve(*args, c, cfg.t_end, damped_rates=damped_rates)
-            paths = sf._PATHS.snapshot()
+            paths = sf_coef._PATHS.snapshot()
             assert warm.step == cold.step
             assert np.array_equal(warm.A, cold.A) and np.array_equal(warm.theta, cold.theta)
             assert np.array_equal(warm.envelope("tip"), cold.envelope("tip"))
@@ -358,9 +360,9 @@ def test_quadratic_coefficients_from_the_tensors_equal_the_symbolic_table():
     # kappa = 0 that must be the SymPy-derived table, term for term (an independent check of both)
     cfg = load_config("examples/set2.toml")
     r = sf.solve(cfg.plant_system, cfg.motion, cfg.initial, cfg.bound_controller, cfg.t_end)
-    tab = sf._compiled_table()
+    tab = sf_table.compiled_table()
     rows = np.flatnonzero(tab.f2[:, 0] >= 0)
-    a, b = sf._gammas(r.coef, rows), sf._quadratic_gammas(r.coef, rows)
+    a, b = sf_coef.gammas(r.coef, rows), sf_coef.quadratic_gammas(r.coef, rows)
     assert np.max(np.abs(a - b)) <= 1e-13 * np.max(np.abs(a))
 
 
