@@ -11,6 +11,10 @@ whose ``Omega_k'`` term is the adiabatic factor (``|A_k|^2 Omega_k``, i.e. E/ome
 when nothing else acts). :meth:`Modulation.polar` writes ``A_k = a_k e^{i beta_k}/2`` and
 returns ``a_k'`` and ``a_k beta_k'`` in the phases ``gamma_r = n_r . beta + sigma_r T_1`` of the
 declared resonances ``n_r . Omega = eps sigma_r``.
+
+SymPy is an optional dependency (the ``derive`` extra): without it everything here raises an
+``ImportError`` that says how to install it (:func:`require_sympy`); the rest of the slow flow
+reads the stored term table and does not need it.
 """
 
 from __future__ import annotations
@@ -18,9 +22,39 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
-__all__ = ["Modulation", "derive"]
+__all__ = ["Modulation", "derive", "require_sympy"]
+
+
+def require_sympy(what: str) -> ModuleType:
+    """Import SymPy for ``what``, or raise an ``ImportError`` of one line naming the extra.
+
+    Parameters
+    ----------
+    what : str
+        What needs SymPy, as named in the message (``"derive"``: the function
+        ``beamcart.analysis.slowflow.derive``).
+
+    Returns
+    -------
+    module
+        ``sympy``.
+
+    Raises
+    ------
+    ImportError
+        When SymPy is not installed: ``pip install 'beamcart[derive]'``.
+    """
+    try:
+        import sympy
+    except ImportError:
+        raise ImportError(
+            f"beamcart.analysis.slowflow.{what} needs SymPy, which is not installed: "
+            "pip install 'beamcart[derive]'"
+        ) from None
+    return sympy
 
 
 @dataclass(frozen=True)
@@ -56,7 +90,7 @@ class Modulation:
         -------
         list of sympy.Expr
         """
-        import sympy as sp
+        sp = require_sympy("Modulation.complex")
 
         out = []
         for k, rows in enumerate(self.terms):
@@ -86,7 +120,7 @@ class Modulation:
             In ``a_k``, ``gamma_r = n_r . beta + sigma_r T_1`` (forcing phases have no beta).
         a, gamma : tuple of sympy.Symbol
         """
-        import sympy as sp
+        sp = require_sympy("Modulation.polar")
 
         n = len(self.A)
         a = sp.symbols(f"a1:{n + 1}", positive=True)
@@ -178,7 +212,7 @@ def derive(
     ValueError
         If the symbol lists disagree in length.
     """
-    import sympy as sp
+    sp = require_sympy("derive")
 
     n = len(rhs)
     if len(u) != n or len(v) != n or (w is not None and len(w) != n):

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ...core.memo import memoize
-from .engine import derive
+from .engine import derive, require_sympy
 
 __all__ = [
     "N_RES",
@@ -41,7 +41,7 @@ TENSORS = ("P", "R", "S", "T")  # u_i u_j, u_i u_j', u_i' u_j', u_i u_j''
 
 # ---------------------------------------------------------- the generic three-mode table
 def _generic_symbols(n: int = N_RES) -> dict[str, Any]:
-    import sympy as sp
+    sp = require_sympy("modal_table")
 
     sym: dict[str, Any] = {}
     for name in TENSORS:
@@ -73,7 +73,7 @@ def modal_table(n: int = N_RES) -> dict[str, Any]:
         ``terms``: ``{"sym": name, "c": [re, im] (exact rationals as strings), "om": powers of
         Omega_0..Omega_{n-1}}``. The form stored in :data:`TERMS_FILE`.
     """
-    import sympy as sp
+    sp = require_sympy("modal_table")
 
     sym = _generic_symbols(n)
     u = sp.symbols(f"u0:{n}")
