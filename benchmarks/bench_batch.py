@@ -31,16 +31,10 @@ from numba import njit
 
 import beamcart as bc
 from beamcart.model.kernel import KernelData, Workspace
-from beamcart.solvers.integrate import (
-    RUN_PAUSED,
-    TABLEAUX,
-    LoopOptions,
-    LoopWork,
-    pack_lanes,
-    rk_run,
-    rk_run_many,
-)
-from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT, finish, integrate_prepared, prepare
+from beamcart.solvers.loop import pack_lanes, rk_run, rk_run_many
+from beamcart.solvers.options import H_FLOOR_REL, RUN_PAUSED, Y_LIMIT, LoopOptions, LoopWork
+from beamcart.solvers.simulate import finish, integrate_prepared, prepare
+from beamcart.solvers.tableaux import TABLEAUX
 
 
 def cases(n: int) -> list[dict]:

@@ -63,7 +63,7 @@ def worker(repeat: int, tip_file: str | None) -> dict:
     cold, r = run()  # compile or cache load, and the gain schedule's tuning
     cpus = [run()[0] for _ in range(repeat)]
 
-    from beamcart.solvers.integrate import rk_run
+    from beamcart.solvers.loop import rk_run
 
     # the RHS compiled as that version's rk_run compiles it (with or without reference counts)
     nrt = rk_run.targetoptions.get("_nrt", True)

@@ -105,8 +105,10 @@ def call_costs(cfg: Any, n: int = 20000) -> dict[str, float]:
     ``rk_sampled``. ``rk_sampled_resume``: one resumption of the compiled generator on an
     empty segment (it still sets the gains, restarts the derivative and measures).
     """
-    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run, rk_sampled
+    from beamcart.solvers.loop import rk_run, rk_sampled
+    from beamcart.solvers.options import LoopOptions, LoopWork
     from beamcart.solvers.simulate import prepare
+    from beamcart.solvers.tableaux import TABLEAUX
 
     ctl = ScheduleSampler(*cfg.controller.schedule(cfg.system, cfg.motion, cfg.t_end), 0.3, 0.3,
                           0.05)  # fmt: skip
@@ -145,8 +147,10 @@ def split_costs(cfg: Any, repeat: int = 5) -> dict[str, float]:
     ``Measurement``, no controller call): the steps, restarts and measurements. The difference
     to ``b_integrate`` is the per-sample Python of ``simulate``'s loop and the controller.
     """
-    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_sampled
-    from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT, integrate_prepared, prepare
+    from beamcart.solvers.loop import rk_sampled
+    from beamcart.solvers.options import H_FLOOR_REL, Y_LIMIT, LoopOptions, LoopWork
+    from beamcart.solvers.simulate import integrate_prepared, prepare
+    from beamcart.solvers.tableaux import TABLEAUX
 
     irc = cfg.controller
     sampler = ScheduleSampler(*irc.schedule(cfg.system, cfg.motion, cfg.t_end), irc.kdp, irc.kdq,

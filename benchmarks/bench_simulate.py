@@ -126,7 +126,7 @@ def main(argv=None) -> int:
     reps = 200_000
     import numba
 
-    from beamcart.solvers.integrate import rk_run
+    from beamcart.solvers.loop import rk_run
 
     @numba.njit(cache=False, _nrt=rk_run.targetoptions.get("_nrt", True))  # as rk_run compiles it
     def loop(reps, y, dy, data, work):

@@ -48,8 +48,8 @@ from scipy.integrate import solve_ivp
 
 import beamcart as bc
 from beamcart.model.kernel import make_kernel, rhs_arrays
-from beamcart.solvers.integrate import TABLEAUX
-from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT
+from beamcart.solvers.options import H_FLOOR_REL, Y_LIMIT
+from beamcart.solvers.tableaux import TABLEAUX
 
 HERE = Path(__file__).resolve().parent
 RTOLS = (1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
@@ -337,7 +337,7 @@ def make_rhs_loop(options: dict):
 
 def rhs_alone_us(kern, reps: int = 200_000) -> float:
     """The compiled RHS in a tight compiled loop, as the integrator calls it (us per call)."""
-    from beamcart.solvers.integrate import rk_run
+    from beamcart.solvers.loop import rk_run
 
     loop = make_rhs_loop({"_nrt": rk_run.targetoptions.get("_nrt", True)})  # as rk_run compiles it
     y = np.ascontiguousarray(kern.rhs(0.0, np.zeros(kern.n_state)) * 0.0)

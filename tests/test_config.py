@@ -20,7 +20,7 @@ from beamcart.io.config import (
     parse_config,
 )
 from beamcart.model.motion import MOTIONS
-from beamcart.solvers.integrate import SolverOptions
+from beamcart.solvers.options import SolverOptions
 
 FULL = {
     "system": {"m": 0.8, "omega_p": 5.0, "omega_q": 2.5, "n_modes": 3, "formulation": "thesis"},

@@ -220,8 +220,10 @@ def _segment_per_call(method: str, t_end: float) -> tuple[np.ndarray, tuple[int,
     restarts the derivative through Kernel.rhs and calls rk_run up to the sample instant.
     """
     from beamcart.model.kernel import frame
-    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run
-    from beamcart.solvers.simulate import H_FLOOR_REL, Y_LIMIT, prepare
+    from beamcart.solvers.loop import rk_run
+    from beamcart.solvers.options import H_FLOOR_REL, Y_LIMIT, LoopOptions, LoopWork
+    from beamcart.solvers.simulate import prepare
+    from beamcart.solvers.tableaux import TABLEAUX
 
     ctl = RampGains()
     p = prepare(SYS, MOTION, bc.Initial(tip=0.1), t_end, ctl, method=method, rtol=1e-9)

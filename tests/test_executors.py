@@ -74,15 +74,16 @@ def test_simulate_records_a_sigint_that_lands_in_a_cache_callback_and_stops_at_i
     import importlib
 
     sim = importlib.import_module("beamcart.solvers.simulate")
+    backends = importlib.import_module("beamcart.solvers.backends")
 
     f = _frame_in(_LLVMLITE_EE, "_raw_object_cache_getbuffer")
-    with sim._sigint_seen() as seen:  # Python's default handler underneath
+    with sim.sigint_seen() as seen:  # Python's default handler underneath
         handler = signal.getsignal(signal.SIGINT)
         assert callable(handler)
         handler(signal.SIGINT, f)  # no raise inside the callback ...
         assert seen.is_set()
         with pytest.raises(KeyboardInterrupt):  # ... the run's next check raises
-            sim._Progress(False, 1.0, seen).update(0.5)
+            backends.Progress(False, 1.0, seen).update(0.5)
         with pytest.raises(KeyboardInterrupt):  # elsewhere it raises at once
             handler(signal.SIGINT, sys._getframe())
 

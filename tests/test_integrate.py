@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 import beamcart as bc
-from beamcart.solvers.integrate import DOP853, RKF45, Tableau, rooted_trees
+from beamcart.solvers.tableaux import DOP853, RKF45, Tableau, rooted_trees
 
 
 def test_tree_counts():
@@ -108,7 +108,7 @@ def test_fast_and_scipy_backends_agree(method, motion, kd):
 
 
 def test_every_tableau_checks_its_own_consistency():
-    from beamcart.solvers.integrate import TABLEAUX
+    from beamcart.solvers.tableaux import TABLEAUX
 
     for tab in TABLEAUX.values():
         res = tab.order_residuals(tab.b, tab.order)
@@ -175,7 +175,9 @@ def test_fast_loop_equals_previous_kernel_at_the_same_steps(method):
     1500 steps of h = 0.02 (forced: max_step = h and a tolerance every step passes).
     """
     from beamcart.model.kernel import make_kernel
-    from beamcart.solvers.integrate import TABLEAUX, LoopOptions, LoopWork, rk_run
+    from beamcart.solvers.loop import rk_run
+    from beamcart.solvers.options import LoopOptions, LoopWork
+    from beamcart.solvers.tableaux import TABLEAUX
 
     system = bc.System(m=1.0, omega_p=24.0, omega_q=20.0)
     motion = bc.Trapezoid()

@@ -136,7 +136,7 @@ def test_energy_change_equals_work_of_the_drive_under_gravity(load):
     motion = Trapezoid(t1=2, t2=4, t3=8)  # fast: the drive does visible work against the slope
     g = ConstantGains(0.3, 0.2, kdp=0.1, kdq=0.2) if load == "spring_mass" else ConstantGains()
     kern = make_kernel(sysm, motion, g.schedule(sysm, motion, 10.0), g.kdp, g.kdq)
-    from beamcart.solvers.simulate import initial_state
+    from beamcart.solvers.checks import initial_state
 
     y0 = initial_state(sysm, Initial(tip=0.05, p=0.02, q=0.05))
     E, W = integrate_with_work(kern, y0, 10.0)

@@ -67,6 +67,31 @@ def test_the_01_entry_points_still_run():
     assert bc.tune(bc.System(m=0.1), s=0.9).omega_q > 0
 
 
+#: The public names of the flat ``beamcart.integrate`` of 0.1 (da71dff), written out: split into
+#: ``solvers.tableaux``, ``options`` and ``loop``, its old name gives ``beamcart.solvers``.
+INTEGRATE_01 = [
+    "BACKENDS", "C_BUDGET", "DOP853", "ERROR_DOP853", "ERROR_RMS", "LANE_FIELDS", "LoopOptions",
+    "LoopTableau", "LoopWork", "MAX_STEPS", "METHODS", "RK45", "RKF45", "RUN_DIVERGED", "RUN_DONE",
+    "RUN_MAX_STEPS", "RUN_NONFINITE", "RUN_PAUSED", "RUN_SINGULAR", "RUN_STEP_TOO_SMALL",
+    "SEPARATION_ACTIONS", "SciPyRKF45", "SolverOptions", "TABLEAUX", "Tableau", "pack_lanes",
+    "rk_run", "rk_run_many", "rk_sampled", "rooted_trees", "scipy_solver_class",
+]  # fmt: skip
+
+
+def test_every_name_of_the_01_integrate_module_is_still_there():
+    from beamcart.solvers import loop, options, tableaux
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        old = importlib.import_module("beamcart.integrate")
+    homes = [vars(m) for m in (tableaux, options, loop)]
+    for name in INTEGRATE_01:
+        assert name in old.__all__, name
+        home = [h[name] for h in homes if name in h]
+        assert len(home) >= 1 and getattr(old, name) is home[0], name
+    assert old.SolverOptions is bc.SolverOptions
+
+
 @pytest.mark.parametrize("old", sorted(_moved.MOVED))
 def test_a_flat_01_module_imports_with_a_warning_and_is_the_new_module(old):
     new = importlib.import_module(f"beamcart.{_moved.MOVED[old]}")

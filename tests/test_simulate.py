@@ -123,8 +123,8 @@ def test_effective_energy_equals_passive_without_gains_and_tracks_gains():
 
 def test_scipy_backend_failure_keeps_solver_message():
     """A SciPy step failure reports SciPy's own reason (it came from step()'s return value)."""
-    from beamcart.solvers.integrate import SolverOptions
-    from beamcart.solvers.simulate import _Progress, _Run, _run_scipy
+    from beamcart.solvers.backends import Progress, Run, run_scipy
+    from beamcart.solvers.options import SolverOptions
 
     class Blowup:
         """A kernel stand-in whose right-hand side is non-finite from its 200th call on.
@@ -147,9 +147,9 @@ def test_scipy_backend_failure_keeps_solver_message():
     system = bc.System()
     kern = make_kernel(system, bc.Stationary(0.5))
     y0 = bc.Initial().state(system)
-    run = _Run(Blowup(kern), y0, np.linspace(0.0, 2.0, 21))  # type: ignore[arg-type]
+    run = Run(Blowup(kern), y0, np.linspace(0.0, 2.0, 21))  # type: ignore[arg-type]
     opts = SolverOptions(backend="scipy", t_end=2.0)
-    _run_scipy(run, opts, np.array([2.0]), lambda: True, _Progress(False, 2.0))
+    run_scipy(run, opts, np.array([2.0]), lambda: True, Progress(False, 2.0))
     assert run.message.startswith("step size collapsed")
     assert "spacing between numbers" in run.message  # SciPy's own words
     assert 0.0 < run.t < 2.0 and run.filled < 21

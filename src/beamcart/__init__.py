@@ -37,14 +37,14 @@ from .model.params import Initial as Initial
 from .model.params import Physical as Physical
 from .model.params import Scales as Scales
 from .model.params import System as System
-from .solvers.integrate import SolverOptions as SolverOptions
+from .solvers.batch import simulate_many as simulate_many
+from .solvers.force import HarmonicForce as HarmonicForce
+from .solvers.force import simulate_force as simulate_force
+from .solvers.options import SolverOptions as SolverOptions
 from .solvers.result import Outputs as Outputs
 from .solvers.result import Result as Result
 from .solvers.result import load as load
-from .solvers.simulate import HarmonicForce as HarmonicForce
 from .solvers.simulate import simulate as simulate
-from .solvers.simulate import simulate_force as simulate_force
-from .solvers.simulate import simulate_many as simulate_many
 
 __all__ = [
     "Basis",

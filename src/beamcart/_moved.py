@@ -21,6 +21,8 @@ from typing import Any
 
 #: Old flat module -> its home since 0.2. ``beamcart.model`` and ``beamcart.control`` are
 #: subpackages now; they still give the names the flat modules had (see their docstrings).
+#: ``beamcart.integrate`` was split into ``solvers.tableaux``, ``options`` and ``loop``: its old
+#: name gives the package ``beamcart.solvers``, which re-exports their names.
 MOVED = {
     "version": "core.version",
     "fileio": "core.fileio",
@@ -37,7 +39,7 @@ MOVED = {
     "sensors": "control.sensors",
     "estimate": "control.estimate",
     "response": "control.response",
-    "integrate": "solvers.integrate",
+    "integrate": "solvers",
     "result": "solvers.result",
     "references": "analysis.references",
     "spectral": "analysis.spectral",

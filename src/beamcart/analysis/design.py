@@ -59,7 +59,7 @@ from ..core.executors import (
 )
 from ..model.motion import Motion
 from ..model.params import Initial, System, check_real
-from ..solvers.integrate import SolverOptions
+from ..solvers.options import SolverOptions
 from ..solvers.result import Result
 from .metrics import envelope, settling_time
 
@@ -1088,7 +1088,7 @@ def optimize_gains(
         raise ValueError(f"controller must be a controller dataclass instance, got {ctl!r}")
     b = check_design_bounds(bounds, ctl)
     lims = check_constraints(constraints)
-    from ..solvers.simulate import default_t_end
+    from ..solvers.checks import default_t_end
 
     if local == "auto":
         local = "cobyqa" if objective == "beam_energy" else "nelder-mead"

@@ -314,7 +314,7 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
     from dash import Input, Output, State, dcc, html
 
     if base is None:
-        from ..solvers.integrate import SolverOptions
+        from ..solvers.options import SolverOptions
         from .reproduce import CASES
 
         base = next(c for c in CASES if c.name == "set2").config(

@@ -54,7 +54,7 @@ from ..io.config import RunConfig
 from ..model.linear import frequencies
 from ..model.motion import ConstantDeceleration, Trapezoid
 from ..model.params import Initial, System
-from ..solvers.integrate import SolverOptions
+from ..solvers.options import SolverOptions
 from ..solvers.result import Result
 from ..viz import plots
 

@@ -2,7 +2,7 @@
 
 numba caches a compiled function next to its source (``__pycache__``) or in
 ``NUMBA_CACHE_DIR``, and keys it on that one source file. Two things go wrong with that for
-beamcart (issue #22): the compiled loop of ``solvers/integrate.py`` inlines the right-hand side
+beamcart (issue #22): the compiled loop of ``solvers/loop.py`` inlines the right-hand side
 of ``model/kernel.py``, so after an edit of the kernel alone a stale loop would be loaded (found
 in issue #17's work: the step size collapsed); and a cache set only by the Makefile is not the
 one a new shell uses, so the first ``beamcart run`` after ``make demo`` compiled everything

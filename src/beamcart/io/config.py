@@ -30,7 +30,7 @@ from ..control.sensors import Sensors
 from ..core.fileio import digest
 from ..model.motion import MOTIONS, Motion, Trapezoid, motion_from_dict
 from ..model.params import Initial, Physical, Scales, System
-from ..solvers.integrate import SolverOptions
+from ..solvers.options import SolverOptions
 from ..solvers.result import Outputs, run_record
 
 __all__ = ["PLANT_KEYS", "ConfigError", "RunConfig", "dump_toml", "load_config", "parse_config"]
@@ -101,7 +101,7 @@ class RunConfig:
     @property
     def t_end(self) -> float:
         """Final time: ``solver.t_end`` or the end of the motion (100 for a cart at rest)."""
-        from ..solvers.simulate import default_t_end
+        from ..solvers.checks import default_t_end
 
         return self.solver.t_end if self.solver.t_end is not None else default_t_end(self.motion)
 
@@ -266,11 +266,11 @@ class RunConfig:
         Raises
         ------
         ValueError
-            As :func:`beamcart.simulate.validate_inputs` and the controller's schedule.
+            As :func:`beamcart.solvers.checks.validate_inputs` and the controller's schedule.
         """
         from ..control.controllers import is_sampled
         from ..model.kernel import make_kernel
-        from ..solvers.simulate import (
+        from ..solvers.checks import (
             check_feasible,
             check_initial_state,
             initial_state,

@@ -37,7 +37,7 @@ from ..model.kernel import (
 )
 from ..model.motion import Motion
 from ..model.params import Initial, Scales, System, check_real, supports
-from .integrate import SolverOptions
+from .options import SolverOptions
 
 if TYPE_CHECKING:  # pragma: no cover
     import xarray as xr
