@@ -7,7 +7,11 @@ modules listed above it in its own subpackage; a subpackage's ``__init__`` may i
 modules. Imports under ``if TYPE_CHECKING:`` are type hints, not dependencies, and are not
 counted; imports inside functions are counted (a call-time import is still a dependency).
 
-The checker runs on the real tree and on a temporary copy with a deliberately bad import, so
+No module imports a private (``_``-prefixed) module or name of SciPy or any other package:
+those change without notice between releases (issue #22 removed the last ones, SciPy's DOP853
+coefficients and ``RungeKutta``).
+
+Both checkers run on the real tree and on a temporary copy with a deliberately bad import, so
 that a checker that found nothing would fail here.
 """
 
@@ -16,6 +20,7 @@ from __future__ import annotations
 import ast
 import re
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -124,6 +129,57 @@ def violations(pkg_dir: Path, doc: str) -> list[str]:
                     if n.startswith("_") and n not in ("__version__", "__all__")
                 ]
     return bad
+
+
+def private_imports(pkg_dir: Path) -> list[str]:
+    """Imports of a private (``_``-prefixed) module or name of another package (not stdlib).
+
+    ``from scipy.integrate._ivp import rk`` and ``from scipy.integrate import _ivp`` are such
+    imports (a private module can change or vanish in any release); beamcart's own relative
+    imports are the layering rule's business, and the standard library's ``__future__`` is fine.
+    """
+    bad = []
+    for path in sorted(pkg_dir.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                mods = [(a.name, a.name.split(".")) for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                parts = node.module.split(".")
+                mods = [(node.module, parts)]
+                mods += [(f"{node.module}.{a.name}", [*parts, a.name]) for a in node.names]
+            else:
+                continue
+            for name, parts in mods:
+                top = parts[0]
+                if top in ("beamcart", "__future__") or top in sys.stdlib_module_names:
+                    continue
+                if any(p.startswith("_") for p in parts):
+                    rel = path.relative_to(pkg_dir).as_posix()
+                    bad.append(f"{rel}:{node.lineno} imports the private {name}")
+                    break  # one line per import statement
+    return bad
+
+
+def test_no_module_imports_a_private_module_of_another_package():
+    assert private_imports(PKG) == []
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        "from scipy.integrate._ivp import dop853_coefficients",
+        "from scipy.integrate._ivp.rk import RungeKutta",
+        "import scipy.integrate._ivp.rk",
+        "from scipy.integrate import _ivp",
+    ],
+)
+def test_the_private_import_check_finds_a_deliberately_bad_import(tmp_path, line):
+    tree = tmp_path / "beamcart"
+    shutil.copytree(PKG, tree, ignore=shutil.ignore_patterns("__pycache__"))
+    path = tree / "solvers" / "tableaux.py"
+    path.write_text(path.read_text() + f"\n\ndef _bad():\n    {line}\n")
+    found = private_imports(tree)
+    assert len(found) == 1 and found[0].startswith("solvers/tableaux.py:"), found
 
 
 def test_the_tree_follows_the_documented_layers():

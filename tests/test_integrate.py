@@ -142,6 +142,80 @@ def test_dop853_dense_output_in_the_power_basis_equals_scipys_nested_form():
         assert_allclose(mine, dense(sol.t_old + x * h), rtol=1e-13, atol=1e-15)
 
 
+def _private_scipy(module):
+    """Import one of SciPy's private modules (what ``tableaux.py`` used to import), or skip."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        pytest.skip(f"{module} is gone from this SciPy: nothing left to compare against")
+
+
+def _same_floats(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_dop853_tableau_has_the_floats_the_private_scipy_module_gave():
+    """DOP853 from ``scipy.integrate.DOP853``'s public attributes: bit for bit the old tableau.
+
+    Until 0.2 the tableau was read from ``scipy.integrate._ivp.dop853_coefficients``; each array
+    is compared with what that module gives (the dense output through the same function).
+    """
+    from beamcart.solvers.tableaux import DOP853, _dop853_dense_P
+
+    old = _private_scipy("scipy.integrate._ivp.dop853_coefficients")
+    s = old.N_STAGES
+    expect = {
+        "c": old.C[:s],
+        "A": old.A[:s, :s],
+        "b": old.B,
+        "b_err": old.B - old.E5[:s],
+        "extra_c": old.C[s + 1 :],
+        "extra_A": old.A[s + 1 :, :],
+        "error_weights": np.asarray(old.E5, dtype=float),
+        "error_weights2": np.asarray(old.E3, dtype=float),
+        "dense_P": _dop853_dense_P(old.B, old.D, old.A.shape[0]),
+    }
+    for name, value in expect.items():
+        assert _same_floats(getattr(DOP853, name), value), name
+
+
+def test_rk45_and_rkf45_use_scipys_public_classes_with_the_old_floats():
+    """RK45 is ``scipy.integrate.RK45``'s tableau; SciPy's RKF45 is that public stepper with
+    the Fehlberg tableau in place of its own, and steps exactly as the old subclass of SciPy's
+    private ``RungeKutta`` did."""
+    import scipy.integrate as si
+
+    from beamcart.solvers.tableaux import RK45, SciPyRKF45, scipy_solver_class
+
+    old = _private_scipy("scipy.integrate._ivp.rk")
+    r = old.RK45
+    assert _same_floats(RK45.c, np.asarray(r.C, dtype=float))
+    assert _same_floats(RK45.dense_P, np.asarray(r.P, dtype=float))
+    assert _same_floats(RK45.error_weights, np.asarray(r.E, dtype=float))
+    assert issubclass(SciPyRKF45, si.RK45)
+    assert scipy_solver_class("RK45") is si.RK45 and scipy_solver_class("DOP853") is si.DOP853
+    assert scipy_solver_class("RKF45") is SciPyRKF45
+    names = ("order", "error_estimator_order", "n_stages", "C", "A", "B", "E", "P")
+    Before = type("Before", (old.RungeKutta,), {n: getattr(SciPyRKF45, n) for n in names})
+    fun = lambda t, y: np.array([y[1], -y[0] - 0.1 * y[1] ** 3])  # noqa: E731
+    runs = []
+    for cls in (SciPyRKF45, Before):
+        sol = cls(fun, 0.0, np.array([1.0, 0.0]), 20.0, rtol=1e-8, atol=1e-11)
+        ts, ys = [], []
+        while sol.status == "running":
+            sol.step()
+            ts.append(sol.t)
+            ys.append(sol.y.copy())
+        dense = sol.dense_output()(sol.t_old + 0.3 * (sol.t - sol.t_old))
+        runs.append((np.array(ts), np.array(ys), dense, sol.nfev))
+    (t1, y1, d1, n1), (t2, y2, d2, n2) = runs
+    assert len(t1) > 100 and n1 == n2
+    assert _same_floats(t1, t2) and _same_floats(y1, y2) and _same_floats(d1, d2)
+
+
 def _fixed_step_reference(kern, tab, y0, h, n_steps):
     """DOP853 with a fixed step in NumPy, on the reference (Cholesky) right-hand side.
 

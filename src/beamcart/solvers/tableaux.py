@@ -6,16 +6,19 @@ Three pairs are offered (thesis sec. 1.4.2 uses the first):
   *Numerical Analysis*, sec. 5.5): the 4th-order solution is propagated and the 5th-order one only
   estimates the error (no local extrapolation). Dense output: cubic Hermite.
 * ``DOP853`` -- Dormand-Prince 8(5,3) (Hairer, Norsett & Wanner, *Solving ODEs I*, II.10), with
-  its 7th-order dense output (three extra stages). Coefficients: SciPy's.
+  its 7th-order dense output (three extra stages). Coefficients: the class attributes of SciPy's
+  public ``scipy.integrate.DOP853``, the reference backend's own solver, so both backends use the
+  same floats.
 * ``RK45`` -- Dormand-Prince 5(4) with its quartic dense output (Shampine 1986). Coefficients:
-  SciPy's. It needs no code of its own in the loop: it is the proof that a pair is data.
+  those of ``scipy.integrate.RK45``. It needs no code of its own in the loop: it is the proof that
+  a pair is data.
 
 A :class:`Tableau` holds everything method-specific: stages, weights, error weights, the error
 exponent and the dense-output polynomial, checked against the rooted-tree order conditions. The
 compiled loop (:func:`beamcart.solvers.loop.rk_run`) reads only the tableau's arrays
 (:meth:`Tableau.loop_arrays`), so adding a pair needs no change to the loop. The SciPy backend
-steps ``scipy.integrate``'s own solvers (:func:`scipy_solver_class`; RKF45, which SciPy does not
-have, as :class:`SciPyRKF45`).
+steps ``scipy.integrate``'s own solvers (:func:`scipy_solver_class`); RKF45, which SciPy does not
+have, is its public ``RK45`` stepper with the tableau replaced (:class:`SciPyRKF45`).
 """
 
 from __future__ import annotations
@@ -25,9 +28,8 @@ from fractions import Fraction as Fr
 from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate._ivp import dop853_coefficients as _dop
-from scipy.integrate._ivp.rk import RK45 as _SciPyRK45
-from scipy.integrate._ivp.rk import RungeKutta
+from scipy.integrate import DOP853 as _ScipyDOP853
+from scipy.integrate import RK45 as _ScipyRK45
 
 from ..core.memo import memoize
 
@@ -346,21 +348,23 @@ def _fehlberg() -> Tableau:
     )
 
 
-def _dop853_dense_P() -> np.ndarray:
+def _dop853_dense_P(B: np.ndarray, D: np.ndarray, total: int) -> np.ndarray:
     """DOP853's dense output (SciPy's nested form in x and 1 - x) in the power basis.
 
     SciPy evaluates ``y_old + F0 x + F1 x(1-x) + F2 x^2(1-x) + F3 x^2(1-x)^2 + F4 x^3(1-x)^2
     + F5 x^3(1-x)^3 + F6 x^4(1-x)^3`` with ``F0 = dy``, ``F1 = h K_0 - dy``,
     ``F2 = 2 dy - h (K_12 + K_0)``, ``F3.. = h D K``, ``dy = h b.K``: each ``F_r`` is ``h G_r.K``.
+    ``B`` are the ``s`` weights, ``D`` the ``(4, total)`` dense-output coefficients of SciPy's
+    ``DOP853`` (``total = s + 1 + extra stages``).
     """
-    s, total = _dop.N_STAGES, _dop.A.shape[0]
+    s = B.size
     b = np.zeros(total)
-    b[:s] = _dop.B
+    b[:s] = B
     e0 = np.zeros(total)
     e0[0] = 1.0
     es = np.zeros(total)
     es[s] = 1.0
-    G = [b, e0 - b, 2.0 * b - e0 - es, *np.asarray(_dop.D, dtype=float)]
+    G = [b, e0 - b, 2.0 * b - e0 - es, *np.asarray(D, dtype=float)]
     powers = [(1, 0), (1, 1), (2, 1), (2, 2), (3, 2), (3, 3), (4, 3)]  # x^a (1-x)^c
     P = np.zeros((total, 7))
     for g, (a, cpow) in zip(G, powers, strict=True):
@@ -374,26 +378,32 @@ def _dop853_dense_P() -> np.ndarray:
 
 
 def _dormand_prince_853() -> Tableau:
-    s = _dop.N_STAGES
+    # Hairer, Norsett & Wanner, Solving ODEs I, II.10 (their DOP853 code), as the public class
+    # attributes of scipy.integrate.DOP853 hold them: C, A and B of the 12 stages, A_EXTRA and
+    # C_EXTRA of the 3 dense-output stages (rows of length 16: the 12, the FSAL stage, the 3),
+    # E5 and E3 (13 each, SciPy's b - b5 and b - b3 with the FSAL stage), D (4 x 16).
+    # tests/test_integrate.py checks them bit for bit against scipy's coefficient module.
+    r = _ScipyDOP853
+    s = r.n_stages
     return Tableau(
         "DOP853",
-        _dop.C[:s].copy(),
-        _dop.A[:s, :s].copy(),
-        _dop.B.copy(),
-        _dop.B - _dop.E5[:s],  # the 5th-order embedded weights (SciPy stores b - b5)
+        r.C[:s].copy(),
+        r.A[:s, :s].copy(),
+        r.B.copy(),
+        r.B - r.E5[:s],  # the 5th-order embedded weights (SciPy stores b - b5)
         order=8,
         error_order=7,
-        dense_P=_dop853_dense_P(),
-        extra_c=_dop.C[s + 1 :].copy(),
-        extra_A=_dop.A[s + 1 :, :].copy(),
+        dense_P=_dop853_dense_P(r.B, r.D, s + 1 + r.C_EXTRA.size),
+        extra_c=r.C_EXTRA.copy(),
+        extra_A=r.A_EXTRA.copy(),
         error_kind="dop853",
-        error_weights=np.asarray(_dop.E5, dtype=float),
-        error_weights2=np.asarray(_dop.E3, dtype=float),
+        error_weights=np.asarray(r.E5, dtype=float),
+        error_weights2=np.asarray(r.E3, dtype=float),
     )
 
 
 def _dormand_prince_54() -> Tableau:
-    r = _SciPyRK45
+    r = _ScipyRK45
     b = np.asarray(r.B, dtype=float)
     E = np.asarray(r.E, dtype=float)  # SciPy: b_hat - b over the 7 stages (incl. FSAL)
     return Tableau(
@@ -417,8 +427,13 @@ TABLEAUX: dict[str, Tableau] = {t.name: t for t in (DOP853, RKF45, RK45)}
 METHODS = tuple(TABLEAUX)
 
 
-class SciPyRKF45(RungeKutta):
-    """The Fehlberg 4(5) pair as a ``scipy.integrate`` solver (cubic Hermite dense output)."""
+class SciPyRKF45(_ScipyRK45):
+    """The Fehlberg 4(5) pair as a ``scipy.integrate`` solver (cubic Hermite dense output).
+
+    SciPy's public ``RK45`` stepper (its ``RungeKutta`` step-size control, stepping and dense
+    output) with the tableau replaced by :data:`RKF45`'s: SciPy reads every method-specific
+    number from these class attributes.
+    """
 
     order = 4
     error_estimator_order = 4
@@ -448,10 +463,7 @@ def scipy_solver_class(name: str) -> type:
     ValueError
         If ``name`` is not one of :data:`METHODS`.
     """
-    from scipy.integrate import DOP853 as _D
-    from scipy.integrate import RK45 as _R
-
-    classes: dict[str, type] = {"DOP853": _D, "RK45": _R, "RKF45": SciPyRKF45}
+    classes: dict[str, type] = {"DOP853": _ScipyDOP853, "RK45": _ScipyRK45, "RKF45": SciPyRKF45}
     if name not in classes:
         raise ValueError(f"method = {name!r} is not one of {', '.join(METHODS)}")
     return classes[name]
