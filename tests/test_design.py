@@ -393,7 +393,7 @@ def test_sigint_stops_a_design_within_a_second_and_writes_nothing(tmp_path, exec
     cfg.write_text(CONFIG.replace("t_end = 20.0", "t_end = 200.0"))
     out = tmp_path / "d"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "beamcart.cli", "design", str(cfg), "--grid", "9",
+        [sys.executable, "-m", "beamcart", "design", str(cfg), "--grid", "9",
          "--executor", executor, "--workers", "2", "--out", str(out), "-v"],
         env={**os.environ}, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip

@@ -155,7 +155,7 @@ def test_explorer_in_a_real_browser(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     log = (tmp_path / "server.log").open("w")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "beamcart.cli", "explore", str(SET2), "--port", str(port)],
+        [sys.executable, "-m", "beamcart", "explore", str(SET2), "--port", str(port)],
         stdout=log,
         stderr=subprocess.STDOUT,
         env=env,

@@ -1,6 +1,6 @@
 """Output files and folders (beamcart.fileio): never lose a user's data (issue #10, items 1, 2, 18).
 
-The process tests run the real command line (``python -m beamcart.cli``) in temporary folders.
+The process tests run the real command line (``python -m beamcart``) in temporary folders.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ sample_dt = 0.05
 def _cli(args, cwd, **kw):
     env = {**os.environ, "MPLBACKEND": "Agg"}
     return subprocess.run(
-        [sys.executable, "-m", "beamcart.cli", *args],
+        [sys.executable, "-m", "beamcart", *args],
         cwd=cwd,
         env=env,
         capture_output=True,
@@ -134,7 +134,7 @@ def test_concurrent_runs_never_replace_each_other_silently(tmp_path):
     """
     (tmp_path / "c.toml").write_text(CFG)
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    cmd = [sys.executable, "-m", "beamcart.cli", "run", "c.toml", "--out", "out", "--no-plot"]
+    cmd = [sys.executable, "-m", "beamcart", "run", "c.toml", "--out", "out", "--no-plot"]
     procs = [
         subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
         for _ in range(3)
@@ -165,7 +165,7 @@ def test_a_run_keeps_its_result_when_its_folder_is_filled_meanwhile(tmp_path):
     """Deterministic race with a real process: the destination fills while the run computes."""
     (tmp_path / "c.toml").write_text(CFG + "t_end = 400.0\n")
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    cmd = [sys.executable, "-m", "beamcart.cli", "run", "c.toml", "--out", "out", "--no-plot"]
+    cmd = [sys.executable, "-m", "beamcart", "run", "c.toml", "--out", "out", "--no-plot"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     # the run has checked its destination once its building folder exists
@@ -369,7 +369,7 @@ def test_two_forced_runs_racing_for_one_folder_keep_both_results(tmp_path):
     (tmp_path / "long.toml").write_text(CFG + "t_end = 400.0\n")
     (tmp_path / "short.toml").write_text(CFG)
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    base = [sys.executable, "-m", "beamcart.cli", "run"]
+    base = [sys.executable, "-m", "beamcart", "run"]
     assert _cli(["run", "short.toml", "--out", "out", "--no-plot"], cwd=tmp_path).returncode == 0
     cmd = [*base, "long.toml", "--out", "out", "--no-plot", "--force"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)

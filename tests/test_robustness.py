@@ -32,7 +32,7 @@ sample_dt = 0.01
 
 
 def _cmd(cfg, out, *extra):
-    return [sys.executable, "-m", "beamcart.cli", "run", str(cfg), "--out", str(out), *extra]
+    return [sys.executable, "-m", "beamcart", "run", str(cfg), "--out", str(out), *extra]
 
 
 def _check_complete_or_absent(out: Path) -> str:

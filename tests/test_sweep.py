@@ -85,7 +85,7 @@ def test_resume_after_kill_gives_identical_table(tmp_path):
     cmd = [
         sys.executable,
         "-m",
-        "beamcart.cli",
+        "beamcart",
         "sweep",
         str(spec),
         "--out",
@@ -501,7 +501,7 @@ def test_sigint_to_a_process_sweep_exits_1_quietly_and_resumes(tmp_path, capsys)
     out = tmp_path / "out"
     args = ["sweep", str(spec), "--out", str(out), "--executor", "process", "--workers", "2"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "beamcart.cli", *args, "-q"],
+        [sys.executable, "-m", "beamcart", *args, "-q"],
         env={**os.environ},
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

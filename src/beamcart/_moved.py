@@ -57,13 +57,14 @@ MOVED = {
 
 def moved_module(old: str) -> ModuleType:
     """Return the module that ``beamcart.<old>`` names now, with a DeprecationWarning."""
-    new = f"beamcart.{MOVED[old]}"
-    warnings.warn(
-        f"beamcart.{old} moved to {new} in beamcart 0.2; the old name goes in 0.4",
-        DeprecationWarning,
-        stacklevel=3,
+    warnings.warn(_message(old), DeprecationWarning, stacklevel=3)
+    return importlib.import_module(f"beamcart.{MOVED[old]}")
+
+
+def _message(old: str) -> str:
+    return (
+        f"beamcart.{old} moved to beamcart.{MOVED[old]} in beamcart 0.2; the old name goes in 0.4"
     )
-    return importlib.import_module(new)
 
 
 class _Loader(importlib.abc.Loader):
@@ -76,6 +77,18 @@ class _Loader(importlib.abc.Loader):
         spec = module.__spec__
         if spec is not None and spec.loader_state is not None:
             module.__spec__ = spec.loader_state
+
+    def get_code(self, fullname: str) -> Any:
+        """``python -m beamcart.<old>``: run the new module as ``__main__`` (with the warning)."""
+        old = fullname.rpartition(".")[2]
+        new = f"beamcart.{MOVED[old]}"
+        warnings.warn(_message(old), DeprecationWarning, stacklevel=2)
+        src = f"import runpy\nrunpy.run_module({new!r}, run_name='__main__', alter_sys=True)\n"
+        return compile(src, f"<{fullname}, moved to {new}>", "exec")
+
+    def is_package(self, fullname: str) -> bool:
+        """Say that an old flat name is a module, never a package."""
+        return False
 
 
 class MovedFinder(importlib.abc.MetaPathFinder):

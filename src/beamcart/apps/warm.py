@@ -19,7 +19,8 @@ from ..analysis import slowflow
 from ..control.controllers import ConstantGains, Gains, InternalResonanceController
 from ..model.motion import Stationary, Trapezoid
 from ..model.params import Initial, System
-from ..solvers.simulate import simulate, simulate_many
+from ..solvers.batch import simulate_many
+from ..solvers.simulate import simulate
 
 __all__ = ["CASES", "WarmReport", "warm"]
 
@@ -35,6 +36,9 @@ class _HoldGains:
     def update(self, m: Any) -> Gains:
         return Gains()
 
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind}
+
 
 def _run(system: System, **kw: Any) -> None:
     simulate(system, Stationary(1.0), Initial(tip=1e-3), t_end=0.1, **kw)
@@ -42,15 +46,13 @@ def _run(system: System, **kw: Any) -> None:
 
 #: What is compiled, by name: every formulation family, the loads, scheduled and sampled
 #: control, the lockstep batch and the slow flow.
-CASES: dict[str, Callable[[], None]] = {
+CASES: dict[str, Callable[[], Any]] = {
     "small slope (lagrangian, thesis), spring-mass": lambda: _run(
         System(n_modes=2), controller=InternalResonanceController(kdp=0.1, kdq=0.1)
     ),
     "large amplitude": lambda: _run(System(n_modes=2, formulation="large_amplitude")),
-    "rigid mass and force loads": lambda: [
-        _run(System(n_modes=2, load="rigid_mass")),
-        _run(System(n_modes=2, load="force")),
-    ],
+    "rigid mass load": lambda: _run(System(n_modes=2, load="rigid_mass")),
+    "force load": lambda: _run(System(n_modes=2, load="force")),
     "sampled-data control": lambda: _run(System(n_modes=2), controller=_HoldGains()),
     "batch (simulate_many)": lambda: simulate_many(
         [

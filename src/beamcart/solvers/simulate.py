@@ -45,7 +45,6 @@ from .checks import (
     sample_times,
     validate_inputs,
 )
-from .options import Y_LIMIT as Y_LIMIT  # re-export: analysis/slowflow.py imports it from here
 from .options import SolverOptions
 from .result import Result, SolverStats, run_digest
 

@@ -26,7 +26,7 @@ from ...control.controllers import ConstantGains
 from ...core.executors import deferred_interrupt
 from ...model.motion import Motion
 from ...model.params import Initial, System, check_real
-from ...solvers.simulate import Y_LIMIT
+from ...solvers.options import Y_LIMIT
 from .coefficients import (
     ModalCoefficients,
     cantilever_basis,
