@@ -16,13 +16,20 @@ with ``sinh y / (sin k + sinh k)`` formed from ``e^{y-k}`` so that nothing overf
 With this normalisation ``int phi_i phi_j = delta_ij``, ``int phi_i'' phi_j'' = k_i^4 delta_ij``
 and ``phi_i(1) = +-2``.
 
+**The supports.** Which modes a support has is its entry in
+:data:`beamcart.model.supports.SUPPORTS`; its :attr:`~beamcart.model.supports.Support.modes`
+names a family of :data:`MODE_SHAPES` (:class:`ModeShapes`: root finding, range, evaluation,
+the closed-form constants when clamped at ``x = 0``). :func:`make_basis` and :class:`Basis`
+look both up; there is no chain of cases on the support's name.
+
 **The basis seam.** The simulation kernel needs, of a basis, the values and first two
 derivatives of its modes at a point and the diagonal of its stiffness matrix (the modes must be
 orthonormal, ``int phi_i phi_j = delta_ij``, as eq. 2.35). Anything with that interface
-(:class:`ModeBasis`) can be handed to :func:`beamcart.simulate`. The clamped-free modes are
-evaluated in closed form inside the compiled kernel (:func:`mode_eval`); any other basis is
-tabulated once into piecewise quintic Hermite polynomials (:class:`TabulatedBasis`, values and
-two derivatives exact at the nodes) that the same compiled routine evaluates as it evaluates s(t).
+(:class:`ModeBasis`) can be handed to :func:`beamcart.simulate`. The modes clamped at ``x = 0``
+(:data:`CLOSED_FORM`) are evaluated in closed form inside the compiled kernel
+(:func:`mode_eval`); any other basis is tabulated once into piecewise quintic Hermite
+polynomials (:class:`TabulatedBasis`, values and two derivatives exact at the nodes) that the
+same compiled routine evaluates as it evaluates s(t).
 """
 
 from __future__ import annotations
@@ -36,14 +43,17 @@ import numpy as np
 from numba import njit
 from scipy.optimize import brentq
 
-from .params import BOUNDARIES, MAX_MODES, System
+from .params import MAX_MODES, System
 from .piecewise import pp_table
+from .supports import allowing, support
 
 __all__ = [
     "CLOSED_FORM",
     "MAX_SINES",
+    "MODE_SHAPES",
     "Basis",
     "ModeBasis",
+    "ModeShapes",
     "TabulatedBasis",
     "basis_for",
     "beam_field",
@@ -52,18 +62,19 @@ __all__ = [
     "clamped_clamped",
     "clamped_consts",
     "clamped_pinned",
+    "closed_form_kinds",
     "make_basis",
     "mode_integrals",
+    "mode_shapes",
     "pinned_pinned",
     "roots",
     "tabulate",
 ]
 
-#: Supports whose modes have the clamped-at-0 form that :func:`mode_eval` evaluates (the kernel
-#: evaluates them in closed form; any other basis is tabulated).
-CLOSED_FORM = ("clamped-free", "clamped-clamped", "clamped-pinned")
 #: Largest number of pinned-pinned (sine) modes :func:`pinned_pinned` builds.
 MAX_SINES = 1024
+#: Largest number of roots the clamped kinds' frequency equations are solved for.
+_MAX_ROOTS = 64
 
 
 @runtime_checkable
@@ -110,8 +121,8 @@ def cantilever_roots(n: int) -> np.ndarray:
     ValueError
         If ``n`` is not an integer in [1, 64].
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= 64:
-        raise ValueError(f"n = {n!r} must be an integer in [1, 64]")
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= _MAX_ROOTS:
+        raise ValueError(f"n = {n!r} must be an integer in [1, {_MAX_ROOTS}]")
 
     def f(k: float) -> float:
         return math.cos(k) + 1.0 / math.cosh(k)
@@ -124,11 +135,43 @@ def cantilever_roots(n: int) -> np.ndarray:
     return np.asarray(roots)
 
 
+def _bracketed_roots(f: Callable[[float], float], width: float, n: int) -> np.ndarray:
+    """Root ``i`` of ``f`` in ``(i pi, i pi + width)``, ``i = 1..n``, by Brent's method."""
+    out = [
+        brentq(f, i * math.pi, i * math.pi + width, xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        for i in range(1, n + 1)
+    ]
+    return np.asarray(out)
+
+
+def _clamped_clamped_roots(n: int) -> np.ndarray:
+    """``cos k - 1/cosh k = 0`` (``cos k cosh k = 1``), root ``i`` in ``(i pi, (i + 1) pi)``."""
+
+    def f(k: float) -> float:
+        return math.cos(k) - 1.0 / math.cosh(k)
+
+    return _bracketed_roots(f, math.pi, n)
+
+
+def _clamped_pinned_roots(n: int) -> np.ndarray:
+    """``sin k - cos k tanh k = 0`` (``tan k = tanh k``), root ``i`` in ``(i pi, (i + 1/2) pi)``."""
+
+    def f(k: float) -> float:
+        return math.sin(k) - math.cos(k) * math.tanh(k)
+
+    return _bracketed_roots(f, 0.5 * math.pi, n)
+
+
+def _sine_roots(n: int) -> np.ndarray:
+    """``k_i = i pi`` exactly (``sin k = 0``)."""
+    return np.pi * np.arange(1, n + 1, dtype=float)
+
+
 def roots(boundary: str, n: int) -> np.ndarray:
     """First ``n`` wavenumbers ``k_i`` of a uniform beam with the given supports.
 
     Solved, not tabulated, by Brent's method to machine precision, in a form that does not
-    overflow:
+    overflow (the :attr:`ModeShapes.roots` of the support's modes):
 
     * ``"clamped-free"``: ``cos k + 1/cosh k = 0`` (:func:`cantilever_roots`);
     * ``"clamped-clamped"``: ``cos k - 1/cosh k = 0`` (``cos k cosh k = 1``), root ``i`` in
@@ -140,9 +183,10 @@ def roots(boundary: str, n: int) -> np.ndarray:
     Parameters
     ----------
     boundary : str
-        One of :data:`beamcart.params.BOUNDARIES`.
+        One of :data:`beamcart.model.supports.SUPPORTS`.
     n : int
-        Number of roots, 1..64 (1..:data:`MAX_SINES` for ``"pinned-pinned"``).
+        Number of roots, 1..:attr:`ModeShapes.max_roots` (64; :data:`MAX_SINES` for
+        ``"pinned-pinned"``).
 
     Returns
     -------
@@ -154,32 +198,48 @@ def roots(boundary: str, n: int) -> np.ndarray:
     ValueError
         If ``boundary`` is unknown or ``n`` is out of range.
     """
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary = {boundary!r} is not one of {', '.join(BOUNDARIES)}")
-    top = MAX_SINES if boundary == "pinned-pinned" else 64
+    shapes = mode_shapes(boundary)
+    top = shapes.max_roots
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= top:
         raise ValueError(f"n = {n!r} must be an integer in [1, {top}]")
-    if boundary == "clamped-free":
-        return cantilever_roots(int(n))
-    if boundary == "pinned-pinned":
-        return np.pi * np.arange(1, int(n) + 1, dtype=float)
-    if boundary == "clamped-clamped":
+    return shapes.roots(int(n))
 
-        def f(k: float) -> float:
-            return math.cos(k) - 1.0 / math.cosh(k)
 
-        width = math.pi
-    else:
+def _held_consts(k: float) -> tuple[float, float, float, float, float]:
+    """``(ek, sk, ck, den, sigma)`` of a beam clamped at 0 and held (clamped or pinned) at 1."""
+    ek = math.exp(-k)
+    sk, ck = math.sin(k), math.cos(k)
+    den = 1.0 - ek * ek - 2.0 * sk * ek  # (sinh k - sin k) * 2 e^{-k}
+    sigma = (1.0 + ek * ek - 2.0 * ck * ek) / den
+    return ek, sk, ck, den, sigma
 
-        def f(k: float) -> float:
-            return math.sin(k) - math.cos(k) * math.tanh(k)
 
-        width = 0.5 * math.pi
-    out = [
-        brentq(f, i * math.pi, i * math.pi + width, xtol=1e-15, rtol=4 * np.finfo(float).eps)
-        for i in range(1, int(n) + 1)
-    ]
-    return np.asarray(out)
+def _clamped_clamped_consts(k: float) -> tuple[float, float, float, float]:
+    """:func:`mode_eval` constants of the clamped-clamped mode: ``a = cos k - sin k - e^{-k}``."""
+    ek, sk, ck, den, sigma = _held_consts(k)
+    return ek, sigma, ck - sk - ek, den
+
+
+def _clamped_pinned_consts(k: float) -> tuple[float, float, float, float]:
+    """:func:`mode_eval` constants of the clamped-pinned mode (``a`` from ``tan k = tanh k``).
+
+    ``cos k - sin k = cos k (1 - tanh k)``, so ``a = 2 cos k e^{-2k} / (1 + e^{-2k}) - e^{-k}``.
+    """
+    ek, _sk, ck, den, sigma = _held_consts(k)
+    return ek, sigma, 2.0 * ck * ek * ek / (1.0 + ek * ek) - ek, den
+
+
+def closed_form_kinds() -> tuple[str, ...]:
+    """Names of the supports whose modes the kernel evaluates in closed form (:func:`mode_eval`).
+
+    Read from :data:`beamcart.model.supports.SUPPORTS` and :data:`MODE_SHAPES` when called
+    (:data:`CLOSED_FORM` is the same at import).
+
+    Returns
+    -------
+    tuple of str
+    """
+    return allowing(lambda s: s.modes in MODE_SHAPES and MODE_SHAPES[s.modes].consts is not None)
 
 
 def clamped_consts(boundary: str, k: float) -> tuple[float, float, float, float]:
@@ -188,7 +248,8 @@ def clamped_consts(boundary: str, k: float) -> tuple[float, float, float, float]
     ``"clamped-free"`` is :func:`mode_consts`. For ``"clamped-clamped"`` and ``"clamped-pinned"``
     (``sigma = (cosh k - cos k) / (sinh k - sin k)``) ``den = 2 e^{-k} (sinh k - sin k)`` and
     ``a = (1 - sigma)(sinh k - sin k) = cos k - sin k - e^{-k}``, with ``cos k - sin k`` taken
-    from the frequency equation for the clamped-pinned beam (see the module docstring).
+    from the frequency equation for the clamped-pinned beam (see the module docstring). The
+    :attr:`ModeShapes.consts` of the support's modes.
 
     Parameters
     ----------
@@ -206,19 +267,12 @@ def clamped_consts(boundary: str, k: float) -> tuple[float, float, float, float]
     ValueError
         If ``boundary`` is not one of :data:`CLOSED_FORM`.
     """
-    if boundary == "clamped-free":
-        return mode_consts(float(k))
-    if boundary not in CLOSED_FORM:
-        raise ValueError(f"boundary = {boundary!r} has no closed form; one of {CLOSED_FORM}")
-    ek = math.exp(-k)
-    sk, ck = math.sin(k), math.cos(k)
-    den = 1.0 - ek * ek - 2.0 * sk * ek  # (sinh k - sin k) * 2 e^{-k}
-    sigma = (1.0 + ek * ek - 2.0 * ck * ek) / den
-    if boundary == "clamped-clamped":
-        a = ck - sk - ek
-    else:  # tan k = tanh k: cos k - sin k = cos k (1 - tanh k)
-        a = 2.0 * ck * ek * ek / (1.0 + ek * ek) - ek
-    return ek, sigma, a, den
+    consts = mode_shapes(boundary).consts if boundary in closed_form_kinds() else None
+    if consts is None:
+        raise ValueError(
+            f"boundary = {boundary!r} has no closed form; one of {closed_form_kinds()}"
+        )
+    return consts(float(k))
 
 
 @njit(cache=True)
@@ -366,22 +420,38 @@ def consts_table(k: np.ndarray, consts: np.ndarray, x: np.ndarray) -> np.ndarray
     return out
 
 
-def _sine_table(k: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """phi, phi', phi'' of ``sqrt(2) sin(k x)`` at every point, shape ``(3, len(x), len(k))``."""
+def _cantilever_table(b: Basis, x: np.ndarray) -> np.ndarray:
+    """phi, phi', phi'' of the clamped-free modes (:func:`mode_table`)."""
+    return mode_table(b.k, x)
+
+
+def _clamped_table(b: Basis, x: np.ndarray) -> np.ndarray:
+    """phi, phi', phi'' of clamped-at-0 modes from their constants (:func:`consts_table`)."""
+    return consts_table(b.k, b.constants(), x)
+
+
+def _sine_table(b: Basis, x: np.ndarray) -> np.ndarray:
+    """phi, phi', phi'' of ``sqrt(2) sin(k x)`` at every point, shape ``(3, len(x), n)``."""
+    k = b.k
     y = np.outer(x, k)
     s, c = math.sqrt(2.0) * np.sin(y), math.sqrt(2.0) * np.cos(y)
     return np.stack([s, c * k, -s * k**2])
 
 
-def _third_table(kind: str, k: np.ndarray, consts: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """phi^(3) of every mode at every point, shape ``(1, len(x), n)`` (same stable form)."""
+def _clamped_third(b: Basis, x: np.ndarray) -> np.ndarray:
+    """phi^(3) of clamped-at-0 modes, shape ``(1, len(x), n)`` (the stable form)."""
+    k = b.k
     y = np.outer(x, k)
-    if kind == "pinned-pinned":
-        return (-math.sqrt(2.0) * np.cos(y) * k**3)[None]
-    ek, sigma, a, den = consts.T
+    ek, sigma, a, den = b.constants().T
     ey = np.exp(-y)
     rc = (ek / ey + ey * ek) / den  # cosh y / (sinh k -+ sin k)
     return (k**3 * (-ey + a * rc - np.sin(y) - sigma * np.cos(y)))[None]
+
+
+def _sine_third(b: Basis, x: np.ndarray) -> np.ndarray:
+    """phi^(3) of ``sqrt(2) sin(k x)``, shape ``(1, len(x), n)``."""
+    k = b.k
+    return (-math.sqrt(2.0) * np.cos(np.outer(x, k)) * k**3)[None]
 
 
 def _eval_at(
@@ -415,7 +485,8 @@ class Basis:
     Attributes
     ----------
     kind : str
-        Boundary conditions, one of :data:`beamcart.params.BOUNDARIES`.
+        Boundary conditions, one of :data:`beamcart.model.supports.SUPPORTS` (its entry's
+        :data:`MODE_SHAPES` family evaluates the modes).
     k : numpy.ndarray
         Wavenumbers ``k_i`` (eq. 2.34 for the cantilever, :func:`roots` for every kind); the
         beam's own frequencies are ``k_i^2``.
@@ -450,17 +521,15 @@ class Basis:
         ValueError
             If ``derivative`` is not 0..3, or ``x`` is not finite or leaves [0, 1].
         """
+        shapes = mode_shapes(self.kind)
         if derivative == 3:
-            consts = np.zeros((self.n, 4)) if self.kind == "pinned-pinned" else self.constants()
-            return _eval_at(
-                x, 3, self.n, lambda flat: _third_table(self.kind, self.k, consts, flat), top=3
-            )
-        if self.kind == "clamped-free":
-            return _eval_at(x, derivative, self.n, lambda flat: mode_table(self.k, flat))
-        if self.kind == "pinned-pinned":
-            return _eval_at(x, derivative, self.n, lambda flat: _sine_table(self.k, flat))
-        consts = self.constants()
-        return _eval_at(x, derivative, self.n, lambda flat: consts_table(self.k, consts, flat))
+            return _eval_at(x, 3, self.n, lambda flat: shapes.third(self, flat), top=3)
+        return _eval_at(x, derivative, self.n, lambda flat: shapes.table(self, flat))
+
+    @property
+    def closed_form(self) -> bool:
+        """Whether the kernel evaluates these modes in closed form (:func:`mode_eval`)."""
+        return self.kind in closed_form_kinds()
 
     def constants(self) -> np.ndarray:
         """``(n, 4)`` constants ``(ek, sigma, a, den)`` of :func:`mode_eval`, per mode.
@@ -505,6 +574,106 @@ class Basis:
         return self.k**2
 
 
+@dataclass(frozen=True, kw_only=True)
+class ModeShapes:
+    """A family of mode shapes: how the modes of one kind of support are found and evaluated.
+
+    :attr:`beamcart.model.supports.Support.modes` names one of :data:`MODE_SHAPES`; a new
+    support whose modes are one of these is a registry entry alone.
+
+    Parameters
+    ----------
+    roots : callable
+        ``n -> k`` (shape ``(n,)``): the first ``n`` wavenumbers, ``1 <= n <= max_roots``.
+    max_roots : int
+        Largest ``n`` :func:`roots` solves for.
+    max_modes : int
+        Largest number of modes :func:`make_basis` builds (the tested range).
+    table : callable
+        ``(basis, x) -> (3, len(x), n)``: phi, phi', phi'' of every mode at the points ``x``.
+    third : callable
+        ``(basis, x) -> (1, len(x), n)``: phi^(3).
+    consts : callable, optional
+        ``k -> (ek, sigma, a, den)``, the :func:`mode_eval` constants of a mode clamped at
+        ``x = 0``: the kernel then evaluates the modes in closed form. None: tabulated.
+    """
+
+    roots: Callable[[int], np.ndarray]
+    max_roots: int
+    max_modes: int
+    table: Callable[[Basis, np.ndarray], np.ndarray]
+    third: Callable[[Basis, np.ndarray], np.ndarray]
+    consts: Callable[[float], tuple[float, float, float, float]] | None = None
+
+
+#: The mode-shape families, by the key :attr:`beamcart.model.supports.Support.modes` gives
+#: (each named after the support it was written for): the one place a support's roots and
+#: evaluation are chosen.
+MODE_SHAPES: dict[str, ModeShapes] = {
+    "clamped-free": ModeShapes(
+        roots=cantilever_roots,
+        max_roots=_MAX_ROOTS,
+        max_modes=MAX_MODES,
+        table=_cantilever_table,
+        third=_clamped_third,
+        consts=mode_consts,
+    ),
+    "pinned-pinned": ModeShapes(
+        roots=_sine_roots,
+        max_roots=MAX_SINES,
+        max_modes=MAX_SINES,
+        table=_sine_table,
+        third=_sine_third,
+    ),
+    "clamped-clamped": ModeShapes(
+        roots=_clamped_clamped_roots,
+        max_roots=_MAX_ROOTS,
+        max_modes=MAX_MODES,
+        table=_clamped_table,
+        third=_clamped_third,
+        consts=_clamped_clamped_consts,
+    ),
+    "clamped-pinned": ModeShapes(
+        roots=_clamped_pinned_roots,
+        max_roots=_MAX_ROOTS,
+        max_modes=MAX_MODES,
+        table=_clamped_table,
+        third=_clamped_third,
+        consts=_clamped_pinned_consts,
+    ),
+}
+#: Supports whose modes have the clamped-at-0 form that :func:`mode_eval` evaluates (the kernel
+#: evaluates them in closed form; any other basis is tabulated): :func:`closed_form_kinds` at
+#: import.
+CLOSED_FORM = closed_form_kinds()
+
+
+def mode_shapes(boundary: str) -> ModeShapes:
+    """Return the mode-shape family of a support (its registry entry's :attr:`Support.modes`).
+
+    Parameters
+    ----------
+    boundary : str
+        One of :data:`beamcart.model.supports.SUPPORTS`.
+
+    Returns
+    -------
+    ModeShapes
+
+    Raises
+    ------
+    ValueError
+        If ``boundary`` is not a registered support, or its entry names no family of
+        :data:`MODE_SHAPES`.
+    """
+    key = support(boundary).modes
+    if key not in MODE_SHAPES:
+        raise ValueError(
+            f"boundary = {boundary!r} names the modes {key!r}, not one of {', '.join(MODE_SHAPES)}"
+        )
+    return MODE_SHAPES[key]
+
+
 def cantilever(n: int) -> Basis:
     """Return the clamped-free basis with ``n`` modes, ``1 <= n <= 16`` (eqs. 2.33-2.36).
 
@@ -523,9 +692,7 @@ def cantilever(n: int) -> Basis:
     ValueError
         If ``n`` is not an integer in [1, 16].
     """
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= MAX_MODES:
-        raise ValueError(f"n_modes = {n!r} must be an integer in [1, {MAX_MODES}]")
-    return Basis(kind="clamped-free", k=cantilever_roots(int(n)))
+    return make_basis("clamped-free", n)
 
 
 def make_basis(boundary: str, n: int) -> Basis:
@@ -534,10 +701,11 @@ def make_basis(boundary: str, n: int) -> Basis:
     Parameters
     ----------
     boundary : str
-        One of :data:`beamcart.params.BOUNDARIES`.
+        One of :data:`beamcart.model.supports.SUPPORTS`.
     n : int
-        Number of modes: 1..:data:`~beamcart.params.MAX_MODES` (the tested range of the clamped
-        kinds), 1..:data:`MAX_SINES` for ``"pinned-pinned"``.
+        Number of modes: 1..:attr:`ModeShapes.max_modes` of its modes, that is
+        1..:data:`~beamcart.params.MAX_MODES` (the tested range of the clamped kinds),
+        1..:data:`MAX_SINES` for ``"pinned-pinned"``.
 
     Returns
     -------
@@ -548,9 +716,7 @@ def make_basis(boundary: str, n: int) -> Basis:
     ValueError
         If ``boundary`` is unknown or ``n`` is out of range.
     """
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary = {boundary!r} is not one of {', '.join(BOUNDARIES)}")
-    top = MAX_SINES if boundary == "pinned-pinned" else MAX_MODES
+    top = mode_shapes(boundary).max_modes
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= top:
         raise ValueError(f"n_modes = {n!r} must be an integer in [1, {top}]")
     return Basis(kind=boundary, k=roots(boundary, int(n)))

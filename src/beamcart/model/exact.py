@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 
 from .basis import Basis, ModeBasis
+from .supports import allowing
 
 __all__ = ["EXACT_HEADER", "check_supported", "quadrature_nodes", "tables"]
 
@@ -59,7 +60,9 @@ def check_supported(basis: ModeBasis, load: str) -> None:
     Parameters
     ----------
     basis : ModeBasis
-        The Galerkin basis (must be the closed-form clamped-free one).
+        The Galerkin basis: a :class:`~beamcart.model.basis.Basis` of a support whose registry
+        entry allows the formulation (:data:`beamcart.model.supports.SUPPORTS`: the
+        clamped-free one).
     load : str
         :attr:`beamcart.params.System.load` (``"spring_mass"`` or ``"force"``).
 
@@ -68,11 +71,12 @@ def check_supported(basis: ModeBasis, load: str) -> None:
     ValueError
         For another basis or the ``"rigid_mass"`` load.
     """
-    if not (isinstance(basis, Basis) and basis.kind == "clamped-free"):
+    ok = allowing(lambda s: s.allows(formulation="large_amplitude"))
+    if not (isinstance(basis, Basis) and basis.kind in ok):
         raise ValueError(
-            "formulation = 'large_amplitude' models an inextensible cantilever (clamped-free "
-            "modes in closed form); a beam held axially at both ends must stretch to deflect, "
-            "which this formulation does not model"
+            "formulation = 'large_amplitude' models an inextensible cantilever (the closed-form "
+            f"modes of boundary = {' or '.join(map(repr, ok))}); a beam held axially at both "
+            "ends must stretch to deflect, which this formulation does not model"
         )
     if load not in ("spring_mass", "force"):
         raise ValueError(

@@ -67,7 +67,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from .basis import CLOSED_FORM, Basis, ModeBasis, basis_for, mode_eval, mode_integrals, tabulate
+from .basis import Basis, ModeBasis, basis_for, mode_eval, mode_integrals, tabulate
 from .exact import beam_terms, check_supported, kinematics, scratch_size, tables
 from .motion import Motion
 from .params import System
@@ -1297,7 +1297,7 @@ def make_kernel(
     if int(basis.n) != system.n_modes:
         raise ValueError(f"the basis has {basis.n} modes but system.n_modes = {system.n_modes}")
     n = system.n_modes
-    analytic = isinstance(basis, Basis) and basis.kind in CLOSED_FORM
+    analytic = isinstance(basis, Basis) and basis.closed_form
     exact = system.formulation == "large_amplitude"
     if exact:
         check_supported(basis, system.load)

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from .supports import SUPPORTS, allowing, support
+
 __all__ = [
     "BOUNDARIES",
     "FORMULATIONS",
@@ -30,8 +32,9 @@ __all__ = [
 #: Names accepted for :attr:`System.formulation`.
 FORMULATIONS = ("lagrangian", "thesis", "large_amplitude")
 #: Names accepted for :attr:`System.boundary`: the support at ``x = 0``, then at ``x = 1``
-#: (the modes are those of :func:`beamcart.basis.basis_for`).
-BOUNDARIES = ("clamped-free", "pinned-pinned", "clamped-clamped", "clamped-pinned")
+#: (the modes are those of :func:`beamcart.model.basis.basis_for`). The names of the registry
+#: :data:`beamcart.model.supports.SUPPORTS`, where every fact about a support is written.
+BOUNDARIES = tuple(SUPPORTS)
 
 
 def supports(boundary: str) -> tuple[str, str]:
@@ -46,17 +49,14 @@ def supports(boundary: str) -> tuple[str, str]:
     -------
     tuple of str
         ``(left, right)``, e.g. ``("clamped", "free")``: the right end is free (a tip that
-        moves) only for the cantilever.
+        moves) only for the cantilever (:attr:`beamcart.model.supports.Support.ends`).
 
     Raises
     ------
     ValueError
-        If ``boundary`` is not one of :data:`BOUNDARIES`.
+        If ``boundary`` is not one of :data:`beamcart.model.supports.SUPPORTS`.
     """
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary = {boundary!r} is not one of {', '.join(BOUNDARIES)}")
-    left, right = boundary.split("-")
-    return left, right
+    return support(boundary).ends
 
 
 #: Names accepted for :attr:`System.load`: what the cart carries (``docs/model.md``).
@@ -208,10 +208,15 @@ class System:
             raise ValueError(
                 f"formulation = {self.formulation!r} is not one of {', '.join(FORMULATIONS)}"
             )
-        if self.boundary not in BOUNDARIES:
-            raise ValueError(f"boundary = {self.boundary!r} is not one of {', '.join(BOUNDARIES)}")
+        entry = support(self.boundary)
         if self.load not in LOADS:
             raise ValueError(f"load = {self.load!r} is not one of {', '.join(LOADS)}")
+        if not entry.allows(load=self.load):
+            others = allowing(lambda s: s.allows(load=self.load))
+            raise ValueError(
+                f"boundary = {self.boundary!r} does not allow load = {self.load!r}; these do: "
+                f"{', '.join(others)}"
+            )
         set_(self, "gravity", check_real("gravity", self.gravity, lo=0.0, hi=1e6))
         if not isinstance(self.self_weight, bool | np.bool_):
             raise ValueError(f"self_weight = {self.self_weight!r} must be true or false")
