@@ -257,10 +257,11 @@ def test_other_bases_orthonormal_by_quadrature(kind, n, nodes):
 @pytest.mark.parametrize("kind", ["clamped-clamped", "clamped-pinned", "pinned-pinned"])
 def test_other_bases_satisfy_their_boundary_conditions(kind):
     from beamcart.model.basis import make_basis
+    from beamcart.model.params import supports
 
     b = make_basis(kind, 16)
     k = b.k
-    left, right = kind.split("-")
+    left, right = supports(kind)  # the ends the registry states (tests/test_supports.py: all)
     # x = 0: clamped (phi = phi' = 0) or pinned (phi = phi'' = 0); x = 1 likewise
     assert_allclose(b.values(0.0), 0.0, atol=1e-14)
     assert_allclose(b.values(1.0), 0.0, atol=1e-12)
