@@ -20,6 +20,7 @@ from ..model.basis import ModeBasis, basis_for
 from ..model.kernel import Kernel, static_state
 from ..model.motion import Motion
 from ..model.params import Initial, System, check_real
+from ..model.supports import require, support
 from .options import SolverOptions
 from .tableaux import TABLEAUX
 
@@ -154,11 +155,9 @@ def validate_inputs(
             "the contact force has no sign to keep (it only follows the vibration); set gravity "
             "or leave on_separation = 'ignore'"
         )
-    if getattr(controller, "reads_sensors", False) and system.boundary != "clamped-free":
-        raise ValueError(
-            f"boundary = {system.boundary!r}: the sensing controllers read the tip signal v(1, t) "
-            "and are designed for the cantilever (boundary = 'clamped-free') only"
-        )
+    if getattr(controller, "reads_sensors", False):
+        reason = "the sensing controllers read the tip signal v(1, t) and are designed for"
+        require(system.boundary, "sensing", reason)
     if controller is not None:
         for name in ("to_dict", "update" if is_sampled(controller) else "schedule"):
             if not callable(getattr(controller, name, None)):
@@ -327,8 +326,9 @@ def initial_state(
     ValueError
         If the first mode vanishes at ``initial.at`` and ``initial.tip`` is not 0.
     """
-    if basis is None and system.boundary == "clamped-free" and initial.at == 1.0:
-        y0 = initial.state(system)  # phi_1(1) = 2 exactly (the thesis's tip deflection)
+    tip_phi1 = support(system.boundary).tip_phi1  # phi_1(1) exactly, when known (2: the thesis)
+    if basis is None and tip_phi1 is not None and initial.at == 1.0:
+        y0 = initial.state(system, tip_phi1)
     elif initial.tip == 0.0:
         y0 = initial.state(system)  # alpha_1(0) = 0 whatever phi_1
     else:

@@ -33,6 +33,7 @@ from ...model.kernel import G_KP, G_KQ, gain_pieces
 from ...model.motion import Motion
 from ...model.params import System
 from ...model.piecewise import pp_table
+from ...model.supports import require
 from .table import N_RES, TENSORS, compiled_table
 
 __all__ = [
@@ -52,11 +53,7 @@ __all__ = [
 # =================================================== 2. beamcart's modal coefficients
 def _check_cantilever(system: System) -> None:
     """Refuse supports other than the cantilever: the slow flow is derived for it alone."""
-    if system.boundary != "clamped-free":
-        raise ValueError(
-            f"boundary = {system.boundary!r}: the slow flow is derived and validated for the "
-            "cantilever (boundary = 'clamped-free') only"
-        )
+    require(system.boundary, "slowflow", "the slow flow is derived and validated for")
     if system.formulation == "large_amplitude":
         raise ValueError(
             "formulation = 'large_amplitude': the slow flow is derived from the quadratic terms "
