@@ -114,7 +114,7 @@ def many_views(tab, opts, buf, off, shp, states, t_bounds, chunks, counters, cod
         code = rk_run(
             tab, lo, data, work, lw, st, _v1(buf, off, shp, lane, 22),
             _v1(buf, off, shp, lane, 23), t_bounds[lane], t_pause, _v1(buf, off, shp, lane, 24),
-            _v2(buf, off, shp, lane, 25), counters[lane],
+            _v2(buf, off, shp, lane, 25), counters[lane], None,
         )  # fmt: skip
         codes[lane] = code
         if code == RUN_PAUSED:
@@ -151,7 +151,7 @@ def diagnose(repeat: int = 5) -> dict[str, float]:
         code = RUN_PAUSED
         while code == RUN_PAUSED:
             code = rk_run(tab, lo, data, work, lw, st, y, f, t_end, st[0] + t_end / 200, t_out,
-                          y_out, counters)  # fmt: skip
+                          y_out, counters, None)  # fmt: skip
         return time.process_time() - c0, int(counters[1])
 
     def many(fn) -> tuple[float, int]:

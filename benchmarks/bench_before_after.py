@@ -75,7 +75,7 @@ def worker(repeat: int, tip_file: str | None) -> dict:
         acc = 0.0
         for i in range(reps):
             t = 0.37 + 1e-6 * i
-            rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
+            rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv, None)
             acc += dy[5]
         return acc
 

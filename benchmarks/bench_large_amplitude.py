@@ -32,7 +32,7 @@ def _loop(reps, y, dy, data, work):
     acc = 0.0
     for r in range(reps):
         y[0] = 1e-3 * (r % 7)  # defeat hoisting
-        rhs_call(0.01 * r, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc, M, fw, ph, ev, gv)
+        rhs_call(0.01 * r, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc, M, fw, ph, ev, gv, True)
         acc += dy[-1]
     return acc
 

@@ -55,7 +55,9 @@ def make(part: int):
                     c2 += ph[2, i] * al
                 acc += th + vt + a1 + c2
             else:
-                rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc, M, fw, ph, ev, gv)
+                rhs_arrays(
+                    t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc, M, fw, ph, ev, gv, None
+                )
             acc += ev[0, 0] + gv[0, 0] + ph[0, 1] + dy[5]
         return acc
 

@@ -119,10 +119,25 @@ def call_costs(cfg: Any, n: int = 20000) -> dict[str, float]:
     lw = LoopWork.for_tableau(tab, run.y.size)
     state, f = np.array([0.0, 0.01, 1.0]), p.kernel.rhs(0.0, run.y)
     counters = np.array([1, 0, 0, 0, 10**9, 10**9])
-    args = (tab, opts, d, w, lw, state[:2], run.y, f, 0.0, 0.0, run.t_out, run.y_out, counters)
+    args = (
+        tab,
+        opts,
+        d,
+        w,
+        lw,
+        state[:2],
+        run.y,
+        f,
+        0.0,
+        0.0,
+        run.t_out,
+        run.y_out,
+        counters,
+        p.kernel.exact,
+    )
     rk_run(*args)
     gen = rk_sampled(tab, opts, d, w, lw, state, run.y, f, np.zeros(n + 1), run.t_out,
-                     run.y_out, counters, np.zeros(4), np.empty(11))  # fmt: skip
+                     run.y_out, counters, np.zeros(4), np.empty(11), p.kernel.exact)  # fmt: skip
     resume = gen.__next__
     resume()
     block = n // 20
@@ -181,7 +196,7 @@ def split_costs(cfg: Any, repeat: int = 5) -> dict[str, float]:
         gen = rk_sampled(tab, opts, p.kernel.data, p.kernel.work, LoopWork.for_tableau(tab, n),
                          np.array([0.0, 0.0, o.t_end / 200]), p.run.y, np.empty(n), p.ends,
                          p.run.t_out, p.run.y_out, np.array([1, 0, 0, 0, 0, 10**9]),
-                         gains := np.zeros(4), np.empty(11))  # fmt: skip
+                         gains := np.zeros(4), np.empty(11), p.kernel.exact)  # fmt: skip
         return gen.__next__, gains
 
     def bare(resume: Any, gains: np.ndarray) -> None:

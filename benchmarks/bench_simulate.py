@@ -136,7 +136,7 @@ def main(argv=None) -> int:
         acc = 0.0
         for i in range(reps):
             t = 0.37 + 1e-6 * i
-            rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv)
+            rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv, None)
             acc += dy[5]
         return acc
 

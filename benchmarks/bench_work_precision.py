@@ -160,7 +160,7 @@ class Solvers:
         @numba.njit
         def diffeq(t, y, M, fw, ph, ev, gv):
             dy = np.empty_like(y)
-            rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv)
+            rhs_arrays(t, y, dy, par, stiff, k, bb, bc_, mb, mc, gb, gc_, M, fw, ph, ev, gv, None)
             return dy
 
         args = (w.M, w.f, w.ph, w.ev, w.gv)

@@ -25,7 +25,7 @@ def integrate_with_work(kern, y0, t_end, rtol=1e-12, atol=1e-14):
     def rhs(t, z):
         dz = np.empty(n + 1)
         dz[:n] = kern.rhs(t, z[:n])
-        power_parts(t, z[:n], kern.data, kern.work, out)
+        power_parts(t, z[:n], kern.data, kern.work, out, kern.exact)
         dz[n] = out[0] + out[1]
         return dz
 

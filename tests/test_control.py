@@ -244,7 +244,7 @@ def _segment_per_call(method: str, t_end: float) -> tuple[np.ndarray, tuple[int,
         f[:] = kern.rhs(state[0], y)
         counters[2] += 1
         code = rk_run(tab, opts, kern.data, kern.work, lw, state, y, f, float(tb), np.inf,
-                      run.t_out, run.y_out, counters)  # fmt: skip
+                      run.t_out, run.y_out, counters, kern.exact)  # fmt: skip
         assert code == 1  # RUN_DONE
     return run.y_out, (int(counters[1]), int(counters[2]), int(counters[3]))
 

@@ -271,7 +271,7 @@ def test_fast_loop_equals_previous_kernel_at_the_same_steps(method):
     for _ in range(n_steps):  # pause after every step to read the state
         counters[4] = counters[1] + 1
         code = rk_run(lt, opts, kern.data, kern.work, lw, state, y, f, 1e9, 1e9, t_out, y_out,
-                      counters)  # fmt: skip
+                      counters, kern.exact)  # fmt: skip
         assert code == 0
         fast.append(y.copy())
     assert counters[3] == 0 and state[0] == pytest.approx(h * n_steps, rel=1e-12)

@@ -400,8 +400,8 @@ def test_diagnostics_equal_the_per_sample_routines(kind):
     e, pw = np.empty(4), np.empty(2)
     for a in range(ts.size):
         y = ys[a]
-        energy_parts_into(ts[a], y, d, w, e)
-        power_parts(ts[a], y, d, w, pw)
+        energy_parts_into(ts[a], y, d, w, e, kern.exact)
+        power_parts(ts[a], y, d, w, pw, kern.exact)
         frame(ts[a], y, d, w)
         vtip = vcart = 0.0
         for i in range(n):

@@ -75,6 +75,7 @@ from .piecewise import pp_eval
 
 __all__ = [
     "DIAG_COLUMNS",
+    "EXACT_ARG",
     "GAIN_CHANNELS",
     "PAR_FIELDS",
     "Kernel",
@@ -145,6 +146,14 @@ STATUS_SINGULAR = 1  # mass matrix lost positive definiteness
 #: helper costs an atomic increment and decrement per call, which made the RHS 2.3-2.5x slower
 #: (``docs/performance.md``, "Why numba's RHS was slower than C").
 NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+
+#: The last argument, ``exact``, of every compiled routine that can reach the large-amplitude
+#: terms: ``None`` for a small-slope kernel, this value for a large-amplitude one
+#: (:attr:`Kernel.exact`). numba prunes ``if exact is not None:`` at compile time when the
+#: argument is None, so a small-slope run never compiles the large-amplitude code (issue #22:
+#: ~5 s of a cold run's compile); the run-time test of ``par[P_EXACT]`` stays inside. Results
+#: are the same bit for bit: only code that a small-slope run never executed is left out.
+EXACT_ARG = True
 
 
 class KernelData(NamedTuple):
@@ -358,7 +367,7 @@ def frame_arrays(t, y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv):
 
 
 @njit(cache=True)
-def accel(t, y, data, work) -> int:
+def accel(t, y, data, work, exact) -> int:
     """Compute the accelerations ``x'' = (p'', q'', alpha'')`` into ``work.f`` (eqs. 3.7-3.9).
 
     Numba-compiled. Forms the forces ``f`` (module docstring) and solves ``M x'' = f`` in closed
@@ -374,6 +383,8 @@ def accel(t, y, data, work) -> int:
         Arrays of the compiled model.
     work : Workspace
         Scratch arrays; ``work.f`` receives ``x''``.
+    exact : bool or None
+        :attr:`Kernel.exact` (:data:`EXACT_ARG`): None leaves the large-amplitude code out.
 
     Returns
     -------
@@ -383,12 +394,12 @@ def accel(t, y, data, work) -> int:
     """
     return accel_arrays(
         t, y, data.par, data.stiff, data.k, data.bb, data.bc, data.mb, data.mc, data.gb,
-        data.gc, work.M, work.f, work.ph, work.ev, work.gv,
+        data.gc, work.M, work.f, work.ph, work.ev, work.gv, exact,
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
-def accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+def accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact) -> int:
     """:func:`accel` on the unpacked arrays (see :func:`frame_arrays`).
 
     Solves ``M x'' = f`` in closed form (``docs/model.md``, "Solving M x'' = f"): the p and q
@@ -401,8 +412,9 @@ def accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) 
     n = stiff.size
     m = par[P_M]
     sd, sdd, th, vt, a1, c2 = frame_arrays(t, y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv)
-    if par[P_EXACT] != 0.0:
-        return _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2)
+    if exact is not None:  # None: the large-amplitude code is not even compiled (EXACT_ARG)
+        if par[P_EXACT] != 0.0:
+            return _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2)
     if par[P_LOAD] != LOAD_SPRING:
         return _accel_point_load(y, par, stiff, f, ph, sd, sdd, th, a1, c2)
     grav = par[P_G]
@@ -615,7 +627,9 @@ def _accel_exact_dense(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, 
 
 
 @njit(cache=True)
-def accel_cholesky_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+def accel_cholesky_arrays(
+    t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact
+) -> int:
     """Solve ``M x'' = f`` the reference way: assemble ``M`` and factor it by Cholesky.
 
     The kernel before the closed form of :func:`accel_arrays` (same assembly of ``f``, the
@@ -625,8 +639,9 @@ def accel_cholesky_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph,
     n = stiff.size
     m = par[P_M]
     sd, sdd, th, vt, a1, c2 = frame_arrays(t, y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv)
-    if par[P_EXACT] != 0.0:
-        return _accel_exact_dense(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2)
+    if exact is not None:
+        if par[P_EXACT] != 0.0:
+            return _accel_exact_dense(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2)
     grav = par[P_G]
     gw = N_PAR + 4 * n
     if par[P_LOAD] != LOAD_SPRING:
@@ -671,7 +686,7 @@ def accel_cholesky_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph,
 
 
 @njit(cache=True)
-def rhs_into(t, y, dy, data, work) -> int:
+def rhs_into(t, y, dy, data, work, exact) -> int:
     """Evaluate the first-order right-hand side ``dy = (x', x'')`` in place.
 
     Numba-compiled; ``x'`` is copied from ``y`` and ``x''`` comes from :func:`accel`.
@@ -688,6 +703,8 @@ def rhs_into(t, y, dy, data, work) -> int:
         Arrays of the compiled model.
     work : Workspace
         Scratch arrays.
+    exact : bool or None
+        :attr:`Kernel.exact` (:data:`EXACT_ARG`): None leaves the large-amplitude code out.
 
     Returns
     -------
@@ -696,15 +713,15 @@ def rhs_into(t, y, dy, data, work) -> int:
     """
     return rhs_arrays(
         t, y, dy, data.par, data.stiff, data.k, data.bb, data.bc, data.mb, data.mc, data.gb,
-        data.gc, work.M, work.f, work.ph, work.ev, work.gv,
+        data.gc, work.M, work.f, work.ph, work.ev, work.gv, exact,
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
-def rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+def rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact) -> int:
     """:func:`rhs_into` on the unpacked arrays (see :func:`frame_arrays`)."""
     nx = stiff.size + 2
-    status = accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv)
+    status = accel_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact)
     for i in range(nx):
         dy[i] = y[nx + i]
         dy[nx + i] = f[i]
@@ -712,20 +729,24 @@ def rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def rhs_call(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+def rhs_call(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact) -> int:
     """:func:`rhs_arrays` as a call, for the cold call sites (not inlined: less code to compile).
 
     Compiled without reference counting (:data:`NO_REFCOUNT`), as
     :func:`beamcart.integrate.rk_run`.
     """
-    return rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv)
+    return rhs_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact)
 
 
 @njit(cache=True)
-def rhs_reference_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv) -> int:
+def rhs_reference_arrays(
+    t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact
+) -> int:
     """:func:`rhs_arrays` with the reference Cholesky solve (:func:`accel_cholesky_arrays`)."""
     nx = stiff.size + 2
-    status = accel_cholesky_arrays(t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv)
+    status = accel_cholesky_arrays(
+        t, y, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, ph, ev, gv, exact
+    )
     for i in range(nx):
         dy[i] = y[nx + i]
         dy[nx + i] = f[i]
@@ -733,7 +754,7 @@ def rhs_reference_arrays(t, y, dy, par, stiff, k, bb, bc, mb, mc, gb, gc, M, f, 
 
 
 @njit(cache=True)
-def energy_parts_into(t, y, data, work, out) -> None:
+def energy_parts_into(t, y, data, work, out, exact) -> None:
     """Split the mechanical energy into ``out = (beam, p, q, coupling)``; their sum is E.
 
     Numba-compiled. The terms are those of E in the module docstring (passive springs
@@ -752,9 +773,11 @@ def energy_parts_into(t, y, data, work, out) -> None:
     out : numpy.ndarray
         Output, shape ``(4,)`` at least: beam (kinetic + strain), p-mass, q-mass and coupling
         energies.
+    exact : bool or None
+        :attr:`Kernel.exact` (:data:`EXACT_ARG`): None leaves the large-amplitude code out.
     """
     sd, sdd, th, vt, a1, c2 = frame(t, y, data, work)
-    if data.par[P_EXACT] != 0.0:
+    if exact is not None and data.par[P_EXACT] != 0.0:
         s = work.ev[0, 0]
         _energy_power_exact(
             y, data.par, data.stiff, data.k, work.ph, work.gv, s, sd, sdd, th, vt, a1, c2, out, 0
@@ -799,7 +822,7 @@ def _energy_at_frame(y, par, stiff, ph, sd, th, vt, out) -> None:
 
 
 @njit(cache=True)
-def power_parts(t, y, data, work, out) -> None:
+def power_parts(t, y, data, work, out, exact) -> None:
     """Compute the power into E, ``out = (P_drive, P_control)`` (module docstring).
 
     Numba-compiled. ``P_drive`` is supplied by the drive that keeps the cart on its profile,
@@ -817,9 +840,11 @@ def power_parts(t, y, data, work, out) -> None:
         Scratch arrays (overwritten by :func:`frame`).
     out : numpy.ndarray
         Output, shape ``(2,)`` at least.
+    exact : bool or None
+        :attr:`Kernel.exact` (:data:`EXACT_ARG`): None leaves the large-amplitude code out.
     """
     sd, sdd, th, vt, a1, c2 = frame(t, y, data, work)
-    if data.par[P_EXACT] != 0.0:
+    if exact is not None and data.par[P_EXACT] != 0.0:
         s = work.ev[0, 0]
         _energy_power_exact(
             y, data.par, data.stiff, data.k, work.ph, work.gv, s, sd, sdd, th, vt, a1, c2, out, 1
@@ -936,19 +961,21 @@ def _energy_power_exact(y, par, stiff, k, ph, gv, s, sd, sdd, th, vt, a1, c2, ou
 
 
 @njit(cache=True)
-def _diagnostics(ts, ys, data, work):
+def _diagnostics(ts, ys, data, work, exact):
     """Per sample, the columns :data:`DIAG_COLUMNS` (allocates them; :func:`_diagnostics_into`)."""
     out = np.empty((ts.size, N_DIAG))
     tmp = np.empty(4)
     _diagnostics_into(
         ts, ys, out, tmp, data.par, data.stiff, data.k, data.bb, data.bc, data.tip, data.mb,
-        data.mc, data.gb, data.gc, work.ph, work.ev, work.gv,
+        data.mc, data.gb, data.gc, work.ph, work.ev, work.gv, exact,
     )  # fmt: skip
     return out
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def _diagnostics_into(ts, ys, out, tmp, par, stiff, k, bb, bc, tip, mb, mc, gb, gc, ph, ev, gv):
+def _diagnostics_into(
+    ts, ys, out, tmp, par, stiff, k, bb, bc, tip, mb, mc, gb, gc, ph, ev, gv, exact
+):
     """:func:`_diagnostics` on unpacked arrays, into ``out`` (scratch ``tmp``, ``(4,)``).
 
     Compiled without reference counting (:data:`NO_REFCOUNT`), as the integration loop: it
@@ -957,13 +984,13 @@ def _diagnostics_into(ts, ys, out, tmp, par, stiff, k, bb, bc, tip, mb, mc, gb, 
     a call (:func:`_energy_power_exact`, with reference counts: it allocates).
     """
     n = stiff.size
-    exact = par[P_EXACT] != 0.0
+    big = exact is not None and par[P_EXACT] != 0.0
     for a in range(ts.size):
         y = ys[a]
         sd, sdd, th, vt, a1, c2 = frame_arrays(
             ts[a], y, par, k, bb, bc, mb, mc, gb, gc, ph, ev, gv
         )  # once for energy and power
-        if exact:
+        if big:
             _energy_power_exact(
                 y, par, stiff, k, ph, gv, ev[0, 0], sd, sdd, th, vt, a1, c2, tmp, 0
             )  # fmt: skip
@@ -973,7 +1000,7 @@ def _diagnostics_into(ts, ys, out, tmp, par, stiff, k, bb, bc, tip, mb, mc, gb, 
         out[a, D_EP] = tmp[1]
         out[a, D_EQ] = tmp[2]
         out[a, D_EC] = tmp[3]
-        if exact:
+        if big:
             _energy_power_exact(
                 y, par, stiff, k, ph, gv, ev[0, 0], sd, sdd, th, vt, a1, c2, tmp, 1
             )  # fmt: skip
@@ -1056,6 +1083,11 @@ class Kernel:
     work: Workspace
 
     @property
+    def exact(self) -> bool | None:
+        """The ``exact`` argument of the compiled routines for this kernel (:data:`EXACT_ARG`)."""
+        return EXACT_ARG if self.data.par[P_EXACT] != 0.0 else None
+
+    @property
     def n_modes(self) -> int:
         """Number of Galerkin modes."""
         return int(self.data.stiff.size)
@@ -1089,9 +1121,13 @@ class Kernel:
         """
         dy = np.empty_like(y)
         d, w = self.data, self.work
-        st = (rhs_reference_arrays if reference else rhs_arrays)(
+        # the integration loop's own compiled call for a small-slope kernel (one less RHS to
+        # compile); the large-amplitude one needs an entry with reference counts, since numba
+        # would compile its allocating callees without them under rhs_call
+        call = rhs_call if self.exact is None else rhs_arrays
+        st = (rhs_reference_arrays if reference else call)(
             float(t), y, dy, d.par, d.stiff, d.k, d.bb, d.bc, d.mb, d.mc, d.gb, d.gc,
-            w.M, w.f, w.ph, w.ev, w.gv,
+            w.M, w.f, w.ph, w.ev, w.gv, self.exact,
         )  # fmt: skip
         if st != STATUS_OK:
             raise FloatingPointError(
@@ -1196,7 +1232,9 @@ class Kernel:
         t = np.ascontiguousarray(t, dtype=float)
         if t.size == 0:
             return np.zeros((0, N_DIAG))
-        return _diagnostics(t, np.ascontiguousarray(y, dtype=float), self.data, self.work)
+        return _diagnostics(
+            t, np.ascontiguousarray(y, dtype=float), self.data, self.work, self.exact
+        )
 
 
 _EMPTY_PP = (np.array([0.0, 1.0]), np.zeros((1, 1, 1)))

@@ -337,6 +337,7 @@ def run_fast(
                     run.t_out,
                     run.y_out,
                     counters,
+                    kernel.exact,
                 )
                 budget = steer_budget(budget, time.perf_counter() - c0)
                 run.t = float(state[0])
@@ -397,7 +398,7 @@ def run_fast_sampled(
     gains = np.zeros(len(GAIN_CHANNELS))
     t_out, y_out, y = run.t_out, run.y_out, run.y
     resume = rk_sampled(tab, opts, data, work, lw, state, y, f, ends, t_out, y_out, counters,
-                        gains, meas).__next__  # fmt: skip
+                        gains, meas, kernel.exact).__next__  # fmt: skip
     bar = progress.bar is not None
     perf = time.perf_counter
     # Control.apply, inline (a few microseconds a sample matter here: bench_sampled.py)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..core.executors import INTERRUPTED_MESSAGE
+from ..model.kernel import EXACT_ARG
 from .backends import Progress, failure_message, steer_budget
 from .loop import LANE_FIELDS, pack_lanes, rk_run_many
 from .options import RUN_DONE, RUN_PAUSED, LoopOptions, LoopWork, SolverOptions, loop_options
@@ -126,6 +127,8 @@ def _run_batch(preps: list[Prepared], progress: bool) -> float:
                       run.y_out])  # fmt: skip
         t_bounds[lane] = t_end
     buf, off, shp = pack_lanes(lanes)
+    # one compiled call for every lane: the large-amplitude code is compiled only if a lane needs it
+    exact = EXACT_ARG if any(p.kernel.exact is not None for p in preps) else None
     chunks = t_bounds / 200.0
     stack = ExitStack()
     bar = Progress(progress, float(np.sum(t_bounds)), stack.enter_context(sigint_seen()))
@@ -137,7 +140,7 @@ def _run_batch(preps: list[Prepared], progress: bool) -> float:
             counters[:, 4] = counters[:, 1] + max(budget // active, 10)
             c0 = time.perf_counter()
             active = rk_run_many(tab, opts, buf, off, shp, states, t_bounds, chunks, counters,
-                                 codes)  # fmt: skip
+                                 codes, exact)  # fmt: skip
             budget = steer_budget(budget, time.perf_counter() - c0)
             bar.update(float(np.sum(states[:, 0])))
     except KeyboardInterrupt:

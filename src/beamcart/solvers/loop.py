@@ -46,7 +46,7 @@ __all__ = ["C_BUDGET", "LANE_FIELDS", "pack_lanes", "rk_run", "rk_run_many", "rk
 
 
 @njit(cache=True)
-def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work) -> float:
+def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work, exact) -> float:
     """SciPy's ``select_initial_step`` (Hairer's heuristic), same arithmetic."""
     rtol = opts.rtol
     atol = opts.atol
@@ -68,7 +68,7 @@ def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work) -> float:
         y1[i] = y0[i] + h0 * f0[i]
     par, stiff, k, bb, bc, _tip, mb, mc, gb, gc = data
     M, fw, ph, ev, gv = work
-    rhs_call(t0 + h0, y1, f1, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv)
+    rhs_call(t0 + h0, y1, f1, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv, exact)
     d2 = 0.0
     for i in range(n):
         sc = atol + abs(y0[i]) * rtol
@@ -87,7 +87,7 @@ def _initial_step(t0, y0, f0, t_bound, q, opts, y1, f1, data, work) -> float:
 # which numba's refcount pruning cannot remove across the helpers' branches
 # (docs/performance.md, "Why numba's RHS was slower than C")
 @njit(cache=True, **NO_REFCOUNT)
-def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_out, counters):
+def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_out, counters, exact):
     """Advance the solution from ``state[0]`` with step ``state[1]`` (0 = choose one).
 
     Parameters
@@ -115,6 +115,10 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
         ``[next sample, steps, rhs evaluations, rejected steps, pause at step]``, updated; the
         run also pauses once the step count reaches the last entry (a bound on the work of one
         call, so that progress and Ctrl-C are served however stiff the problem).
+
+    exact : bool or None
+        :attr:`beamcart.model.kernel.Kernel.exact`: None for a small-slope kernel, whose
+        large-amplitude code is then not compiled (:data:`beamcart.model.kernel.EXACT_ARG`).
 
     Returns
     -------
@@ -150,7 +154,7 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
     h_abs = state[1]
     if h_abs <= 0.0:
         q = -1.0 / err_exp - 1.0
-        h_abs = _initial_step(t, y, f, t_bound, q, opts, ytmp, fnew, data, work)
+        h_abs = _initial_step(t, y, f, t_bound, q, opts, ytmp, fnew, data, work, exact)
         counters[2] += 1
     while True:
         if t >= t_bound:
@@ -189,7 +193,7 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
                 _stage_input(A, s, K, y, h, acc, ytmp)
                 ts = t_new if s == n_stages else t + C[s] * h
                 st = rhs_arrays(
-                    ts, ytmp, K[s], par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv
+                    ts, ytmp, K[s], par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv, exact
                 )
                 if st != STATUS_OK:
                     break
@@ -231,7 +235,7 @@ def rk_run(tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_ou
                 _stage_input(A, s, K, y, h, acc, ytmp)
                 rhs_arrays(
                     t + C[s] * h, ytmp, K[s], par, stiff, k, bb, bc, mb, mc, gb, gc,
-                    M, fw, ph, ev, gv,
+                    M, fw, ph, ev, gv, exact,
                 )  # fmt: skip
             counters[2] += n_total - n_stages - 1
             for r in range(degree):  # interpolant coefficients, once per step
@@ -273,7 +277,9 @@ C_BUDGET = 5
 
 
 @njit(cache=True)
-def rk_sampled(tab, opts, data, work, lw, state, y, f, ends, t_out, y_out, counters, gains, meas):
+def rk_sampled(
+    tab, opts, data, work, lw, state, y, f, ends, t_out, y_out, counters, gains, meas, exact
+):
     """Integrate a sampled-data run segment by segment: a compiled generator (zero-order hold).
 
     The loop state stays in compiled code between samples: Python resumes the generator
@@ -295,7 +301,7 @@ def rk_sampled(tab, opts, data, work, lw, state, y, f, ends, t_out, y_out, count
 
     Parameters
     ----------
-    tab, opts, data, work, lw, y, f, t_out, y_out
+    tab, opts, data, work, lw, y, f, t_out, y_out, exact
         As :func:`rk_run`.
     state : numpy.ndarray
         ``[t, h, pause interval]``; ``t`` and ``h`` updated.
@@ -323,7 +329,9 @@ def rk_sampled(tab, opts, data, work, lw, state, y, f, ends, t_out, y_out, count
         for r in range(gc.shape[0]):
             for c in range(gc.shape[2]):
                 gc[r, 0, c] = gains[c]
-        st = rhs_call(state[0], y, f, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv)
+        st = rhs_call(
+            state[0], y, f, par, stiff, k, bb, bc, mb, mc, gb, gc, M, fw, ph, ev, gv, exact
+        )
         counters[2] += 1
         if st != STATUS_OK:
             yield RUN_SINGULAR
@@ -333,8 +341,9 @@ def rk_sampled(tab, opts, data, work, lw, state, y, f, ends, t_out, y_out, count
             t_pause = min(state[0] + state[2], t_bound)
             counters[4] = counters[1] + counters[C_BUDGET]
             code = rk_run(
-                tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_out, counters
-            )
+                tab, opts, data, work, lw, state, y, f, t_bound, t_pause, t_out, y_out, counters,
+                exact,
+            )  # fmt: skip
             if code == RUN_DONE:
                 measure_into(state[0], y, data, work, meas)
             yield code
@@ -498,7 +507,7 @@ def _v3(buf, off, shp, lane, f):
 
 
 @njit(cache=True)
-def rk_run_many(tab, opts, buf, off, shp, states, t_bounds, chunks, counters, codes):
+def rk_run_many(tab, opts, buf, off, shp, states, t_bounds, chunks, counters, codes, exact):
     """Advance every lane of a batch by one :func:`rk_run` call each, in one compiled call.
 
     Lane ``l`` is an independent run (its own model arrays, state, adaptive steps and samples);
@@ -579,7 +588,7 @@ def rk_run_many(tab, opts, buf, off, shp, states, t_bounds, chunks, counters, co
         y_out = _v2(buf, off, shp, lane, 25)
         code = rk_run(
             tab, lo, data, work, lw, st, y, fy, t_bounds[lane], t_pause, t_out, y_out,
-            counters[lane],
+            counters[lane], exact,
         )  # fmt: skip
         y_buf[:] = y
         fy_buf[:] = fy
