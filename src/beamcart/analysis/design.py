@@ -811,16 +811,10 @@ class GainDesign:
                     z,
                     {"long_name": f"{ln} on the global grid", "units": un},
                 )
-        ds = xr.Dataset(data, coords=coords)
-        from ..core.version import __version__
+        from ..core.provenance import netcdf_attrs
 
-        ds.attrs.update(
-            Conventions="CF-1.8",
-            title="beamcart gain design",
-            beamcart_version=__version__,
-            design=json.dumps(self.to_dict()),
-        )
-        return ds
+        attrs = netcdf_attrs(title="beamcart gain design", design=json.dumps(self.to_dict()))
+        return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def plot(self, ax: Any = None, log: bool = True) -> Any:
         """Draw the objective landscape with the optimum, sets 2 and 4 and the limits.

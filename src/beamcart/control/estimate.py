@@ -963,6 +963,8 @@ class Track:
 
         import xarray as xr
 
+        from ..core.provenance import netcdf_attrs
+
         rad = "rad per unit nondimensional time"
         return xr.Dataset(
             {
@@ -979,11 +981,7 @@ class Track:
                 ),
             },
             coords={"t": ("t", self.t, {"long_name": "nondimensional time t / tau", "units": "1"})},
-            attrs={
-                "Conventions": "CF-1.8",
-                "lag": self.lag,
-                "estimator": json.dumps(self.estimator),
-            },
+            attrs=netcdf_attrs(lag=self.lag, estimator=json.dumps(self.estimator)),
         )
 
     def plot(self, ax: Any = None, reference: Any = None) -> Figure:

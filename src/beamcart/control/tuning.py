@@ -287,9 +287,9 @@ class TuningCurve:
             if k != self.coord
         }
         data["sigma"] = ((self.coord,), self.sigma, {"long_name": long["sigma"], "units": "1"})
-        from ..core.version import __version__
+        from ..core.provenance import netcdf_attrs
 
-        attrs = {"model": self.model, "beamcart_version": __version__, "Conventions": "CF-1.8"}
+        attrs = netcdf_attrs(model=self.model)
         coord_attrs = {"long_name": long.get(self.coord, self.coord), "units": "1"}
         return xr.Dataset(data, coords={self.coord: (self.coord, self.x, coord_attrs)}, attrs=attrs)
 

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import scipy.linalg
 
+from ..core import provenance
 from ..core.memo import memoize
 from .basis import basis_for, make_basis
 from .params import GAIN_LIMIT, System, check_real
@@ -739,8 +740,6 @@ class StateSpace:
         """
         import xarray as xr
 
-        from ..core.version import __version__
-
         one = {"units": "1"}
         lam = self.poles()
         data = {
@@ -757,17 +756,16 @@ class StateSpace:
             "input": ("input", list(self.inputs)),
             "output": ("output", list(self.outputs)),
         }
-        return xr.Dataset(data, coords=coords, attrs=self._attrs(__version__))
+        return xr.Dataset(data, coords=coords, attrs=self._attrs())
 
-    def _attrs(self, version: str) -> dict[str, Any]:
+    def _attrs(self) -> dict[str, Any]:
         sysd = {f"system_{k}": v for k, v in self.system.to_dict().items()}
         state = {k: getattr(self, k) for k in ("s", "sdot", "sddot", "kp", "kq", "kdp", "kdq")}
         return {
             **state,
             **sysd,
             "nondimensional": "lengths in l, time in tau, forces in E I / l^2 (eq. 2.1)",
-            "beamcart_version": version,
-            "Conventions": "CF-1.8",
+            **provenance.netcdf_attrs(),
         }
 
 
@@ -1071,8 +1069,6 @@ class FrequencyResponse:
         """
         import xarray as xr
 
-        from ..core.version import __version__
-
         scale = f"l / ({_INPUT_UNIT[self.input]})"
         what = f"{self.output} per unit {self.input}"
         meta = {"units": "1", "scale": scale}
@@ -1087,7 +1083,7 @@ class FrequencyResponse:
             "input_long_name": _INPUT_LONG[self.input],
             "output": self.output,
             "output_long_name": _OUTPUT_LONG[self.output],
-            **self.state_space._attrs(__version__),
+            **self.state_space._attrs(),
         }
         coord = {"units": "1", "long_name": "angular frequency (units of 1/tau)"}
         return xr.Dataset(data, coords={"omega": ("omega", self.omega, coord)}, attrs=attrs)

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..core import provenance
 from ..core.fileio import atomic_write, digest
-from ..core.version import __version__
 from ..model.basis import ModeBasis, basis_for, beam_field
 from ..model.kernel import (
     D_EB,
@@ -811,31 +811,32 @@ class Result:
         -------
         dict
         """
-        return {
-            "beamcart_version": __version__,
-            "config_sha256": self.config_sha256,
-            "system": json.dumps(self.system.to_dict()),
-            "motion": json.dumps(self.motion.to_dict()),
-            "initial": json.dumps(self.initial.to_dict()),
-            "controller": json.dumps(self.controller),
-            "solver_options": json.dumps(self.options.to_dict()),
-            "solver": json.dumps(self.stats.to_dict()),
-            "complete": int(self.complete),
-            # NetCDF has no booleans (self_weight): 0/1
-            **{
-                f"system_{k}": int(v) if isinstance(v, bool) else v
-                for k, v in self.system.to_dict().items()
-            },
-            **(
-                {}
-                if self.scales is None
-                else {
-                    "scale_length_m": self.scales.length,
-                    "scale_time_s": self.scales.time,
-                    "scale_mass_kg": self.scales.mass,
-                }
-            ),
-        }
+        return provenance.record(
+            {
+                "config_sha256": self.config_sha256,
+                "system": json.dumps(self.system.to_dict()),
+                "motion": json.dumps(self.motion.to_dict()),
+                "initial": json.dumps(self.initial.to_dict()),
+                "controller": json.dumps(self.controller),
+                "solver_options": json.dumps(self.options.to_dict()),
+                "solver": json.dumps(self.stats.to_dict()),
+                "complete": int(self.complete),
+                # NetCDF has no booleans (self_weight): 0/1
+                **{
+                    f"system_{k}": int(v) if isinstance(v, bool) else v
+                    for k, v in self.system.to_dict().items()
+                },
+                **(
+                    {}
+                    if self.scales is None
+                    else {
+                        "scale_length_m": self.scales.length,
+                        "scale_time_s": self.scales.time,
+                        "scale_mass_kg": self.scales.mass,
+                    }
+                ),
+            }
+        )
 
     def to_xarray(
         self, outputs: Outputs | None = None, basis: ModeBasis | None = None
@@ -890,7 +891,7 @@ class Result:
                 f = 1.0 if sc is None else point_scale(q, sc)
                 units = "1" if sc is None else unit
                 data[q] = (("t", "x"), v * f, {"long_name": long_name, "units": units})
-        return xr.Dataset(data, coords=coords, attrs={"Conventions": "CF-1.8", **self.attrs()})
+        return xr.Dataset(data, coords=coords, attrs=provenance.netcdf_attrs(self.attrs()))
 
     def signal(self, name: str) -> np.ndarray:
         """One of the signals of :data:`VARIABLES` by name.

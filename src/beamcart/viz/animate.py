@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core.fileio import atomic_write
+from ..core.provenance import made_by_beamcart
 from ..model.basis import basis_for
 from ..model.params import check_real, supports
 
@@ -593,9 +594,9 @@ class Movie:
 
 
 def _comment(result: Any) -> str:
-    from ..core.version import __version__
+    from ..core.provenance import SOFTWARE, run_description
 
-    return f"beamcart {__version__}; config sha256 {getattr(result, 'config_sha256', '')}"
+    return f"{SOFTWARE}; {run_description(getattr(result, 'config_sha256', ''))}"
 
 
 def movie_format(path: str | Path) -> str:
@@ -642,9 +643,8 @@ def is_beamcart_movie(path: str | Path) -> bool:
 
             with Image.open(path) as im:
                 c = im.info.get("comment", b"")
-            return (c.decode("utf-8", "replace") if isinstance(c, bytes) else str(c)).startswith(
-                "beamcart"
-            )
+            text = c.decode("utf-8", "replace") if isinstance(c, bytes) else str(c)
+            return made_by_beamcart(text)
         import imageio_ffmpeg
 
         out = subprocess.run(
