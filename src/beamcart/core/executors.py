@@ -30,6 +30,7 @@ from typing import Any
 __all__ = [
     "EXECUTORS",
     "INTERRUPTED_MESSAGE",
+    "MAX_WORKERS",
     "check_workers",
     "deferred_interrupt",
     "deliver_interrupt",
@@ -41,6 +42,8 @@ __all__ = [
 
 #: Names accepted for ``executor`` (the CLI's ``--executor`` choices derive from this).
 EXECUTORS = ("serial", "process", "dask")
+#: The most worker processes any executor starts.
+MAX_WORKERS = 1024
 #: Start of :attr:`SolverStats.message` of a run stopped by Ctrl-C (``simulate`` writes it; a
 #: Dask worker, which has no stop flag, recognises an interrupted run by it).
 INTERRUPTED_MESSAGE = "interrupted by the user"
@@ -70,7 +73,7 @@ def check_workers(executor: str, workers: Any) -> int:
     executor : str
         One of :data:`EXECUTORS`.
     workers : int
-        Worker processes, 1..1024.
+        Worker processes, 1..:data:`MAX_WORKERS`.
 
     Returns
     -------
@@ -83,8 +86,8 @@ def check_workers(executor: str, workers: Any) -> int:
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor = {executor!r} is not one of {', '.join(EXECUTORS)}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024:
-        raise ValueError(f"workers = {workers!r} must be an integer in [1, 1024]")
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ValueError(f"workers = {workers!r} must be an integer in [1, {MAX_WORKERS}]")
     return workers
 
 

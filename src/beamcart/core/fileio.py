@@ -7,14 +7,16 @@ The rules every command follows (``docs/robustness.md``):
 * an output folder is built in a hidden sibling and moved into place at the end
   (:class:`OutputDir`); the move is exclusive: two beamcart processes committing the same folder
   are serialised by a lock on the parent folder, and the second one never replaces the first one's
-  result silently;
+  result silently. Every command builds its folder through :func:`output_folder` (commit at the
+  end, discard on any error or Ctrl-C);
 * ``force`` replaces only a folder that beamcart wrote itself (it holds one of beamcart's marker
   files, :data:`MARKERS`, carrying beamcart's version), never the current directory, one of its
   parents, the home directory or a filesystem root;
 * files and folders get the permissions the user's umask gives (0666/0777 masked), as any other
   program's would.
 
-This module is the bottom of the package: it imports no other beamcart module.
+This module imports no other beamcart module but :mod:`beamcart.core.provenance` (the key by
+which a folder is known for beamcart's).
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from .provenance import VERSION_KEY
+
 __all__ = [
     "MARKERS",
     "OutputDir",
@@ -39,15 +43,17 @@ __all__ = [
     "canonical_json",
     "digest",
     "json_default",
+    "output_folder",
     "pid_alive",
     "write_json",
     "write_text",
 ]
 
 #: Files that mark a folder as written by beamcart (``--force`` replaces only such folders):
-#: ``run``/``reproduce`` write ``summary.json`` and ``sweep`` ``sweep.json`` (JSON with a
-#: ``beamcart_version`` key); ``tune`` writes ``tuning.nc`` (global attribute
-#: ``beamcart_version``).
+#: ``run``/``reproduce`` write ``summary.json``, ``sweep`` ``sweep.json``, ``design``
+#: ``design.json`` and ``slowflow`` ``slowflow.json`` (JSON with a ``beamcart_version`` key,
+#: :data:`~beamcart.core.provenance.VERSION_KEY`); ``tune`` writes ``tuning.nc`` (global
+#: attribute ``beamcart_version``).
 MARKERS = ("summary.json", "sweep.json", "tuning.nc", "design.json", "slowflow.json")
 
 
@@ -247,7 +253,7 @@ def is_beamcart_folder(path: Path) -> bool:
                 data = json.loads(f.read_text(encoding="utf-8"))
             except (OSError, ValueError):
                 continue
-            if isinstance(data, dict) and "beamcart_version" in data:
+            if isinstance(data, dict) and VERSION_KEY in data:
                 return True
             if name == "sweep.json" and isinstance(data, dict) and "sha256" in data:
                 return True  # sweeps of version 0.1
@@ -256,7 +262,7 @@ def is_beamcart_folder(path: Path) -> bool:
                 import h5py
 
                 with h5py.File(f, "r") as h:
-                    if "beamcart_version" in h.attrs:
+                    if VERSION_KEY in h.attrs:
                         return True
             except (OSError, ImportError):
                 continue
@@ -386,7 +392,7 @@ def owned_names(folder: Path) -> set[str]:
     """
     names: set[str] = set()
     summary = _read_json(folder / "summary.json")
-    if isinstance(summary, dict) and "beamcart_version" in summary:
+    if isinstance(summary, dict) and VERSION_KEY in summary:
         figures = summary.get("figures")
         if isinstance(figures, list):
             names |= {f"{f}.png" for f in figures if isinstance(f, str)}
@@ -402,15 +408,15 @@ def owned_names(folder: Path) -> set[str]:
         else:
             names |= set(_RUN_FILES)
     sweep = _read_json(folder / "sweep.json")
-    if isinstance(sweep, dict) and ("beamcart_version" in sweep or "sha256" in sweep):
+    if isinstance(sweep, dict) and (VERSION_KEY in sweep or "sha256" in sweep):
         names |= set(_SWEEP_FILES)
     if (folder / "tuning.nc").is_file() and is_beamcart_folder(folder):
         names |= set(_TUNE_FILES)
     design = _read_json(folder / "design.json")
-    if isinstance(design, dict) and "beamcart_version" in design:
+    if isinstance(design, dict) and VERSION_KEY in design:
         names |= set(_DESIGN_FILES)
     slow = _read_json(folder / "slowflow.json")
-    if isinstance(slow, dict) and "beamcart_version" in slow:
+    if isinstance(slow, dict) and VERSION_KEY in slow:
         names |= set(_SLOWFLOW_FILES)
     return names
 
@@ -586,6 +592,52 @@ class OutputDir:
         if self._lock_fd is not None:
             os.close(self._lock_fd)
             self._lock_fd = None
+
+
+@contextlib.contextmanager
+def output_folder(dest: str | Path, force: bool, resume: str | None = None) -> Iterator[Path]:
+    """Build the output folder ``dest``: yield the folder to write into, then commit it.
+
+    The one place a command's output folder is made: an :class:`OutputDir` is built in a hidden
+    sibling and moved onto ``dest`` when the ``with`` block ends; any exception (a failure,
+    Ctrl-C) discards it and propagates, so ``dest`` is untouched.
+
+    Parameters
+    ----------
+    dest : str or Path
+        The folder (validated by :func:`check_output_path` before anything is written).
+    force : bool
+        Replace an existing folder that beamcart wrote (only once the new one is complete).
+    resume : str, optional
+        A marker file (``"sweep.json"``): a folder that may be resumed in place. Without
+        ``force`` (or when ``dest`` is absent or empty) the yielded folder is ``dest`` itself
+        (not created here), written in place and never deleted, also on an exception; with
+        ``force`` a non-empty
+        ``dest`` is rebuilt beside it and swapped in at the end, as without ``resume``.
+
+    Yields
+    ------
+    Path
+        The folder to write into.
+
+    Raises
+    ------
+    OutputError
+        From :func:`check_output_path` (before anything is written) or
+        :meth:`OutputDir.commit`.
+    """
+    if resume is not None:
+        d = check_output_path(dest, force=force, resume=resume)
+        if not (force and d.is_dir() and any(d.iterdir())):
+            yield d
+            return
+    out = OutputDir(dest, force)
+    try:
+        yield out.tmp
+        out.commit()
+    except BaseException:
+        out.discard()
+        raise
 
 
 def _identity(path: Path) -> tuple[int, int] | None:
