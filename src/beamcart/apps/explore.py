@@ -33,7 +33,7 @@ from ..analysis import metrics, spectral
 from ..io.config import RunConfig, parse_config
 from ..model.params import FORMULATIONS
 
-__all__ = ["CONTROLS", "DEFAULT_HOST", "build_app", "config_for", "figures", "run"]
+__all__ = ["CONTROLS", "DEFAULT_HOST", "build_app", "config_for", "figures", "run", "serve"]
 
 #: Where the explorer listens unless told otherwise (never the network by default).
 DEFAULT_HOST = "127.0.0.1"
@@ -491,3 +491,65 @@ def run(
         pass
     finally:
         srv.server_close()
+
+
+def serve(
+    config: RunConfig | str | Path | None = None,
+    host: str = DEFAULT_HOST,
+    port: int = 8050,
+    log: Any = None,
+) -> None:
+    """Check the inputs of ``beamcart explore``, then serve the explorer until Ctrl-C.
+
+    Parameters
+    ----------
+    config : RunConfig, str or Path, optional
+        The starting config, or its TOML file (default Set 2, :func:`build_app`); its motion
+        must be a trapezoid (the explorer stretches it).
+    host : str
+        Interface to bind (anything but this machine exposes the app to the network: said to
+        ``log``).
+    port : int
+        TCP port, 1..65535; it must be free.
+    log : callable, optional
+        Receives one-line messages.
+
+    Raises
+    ------
+    ValueError
+        For a bad port or host, a port in use, a config that is not a trapezoid traverse, or
+        Dash not installed; before the app is built.
+    """
+    import socket
+
+    from ..io.config import load_config
+
+    say = log or (lambda _m: None)
+    if not 1 <= port <= 65535:
+        raise ValueError(f"--port = {port} must be in [1, 65535]")
+    if host.strip() == "":
+        raise ValueError("--host must not be empty")
+    try:
+        import dash  # noqa: F401
+    except ImportError:
+        raise ValueError("the explorer needs Dash (pip install 'beamcart[explore]')") from None
+    cfg = config if config is None or isinstance(config, RunConfig) else load_config(config)
+    if cfg is not None and cfg.motion.kind != "trapezoid":
+        where = "the config" if isinstance(config, RunConfig) else config
+        raise ValueError(
+            f"{where}: the explorer stretches a trapezoid traverse; [motion] kind = "
+            f"{cfg.motion.kind!r}"
+        )
+    try:  # the port must be free before the app is built
+        with socket.create_server((host, port)):
+            pass
+    except OSError as exc:
+        raise ValueError(
+            f"cannot listen on {host}:{port} ({exc.strerror or exc}); choose another --port"
+        ) from None
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        say(f"note: --host {host} makes the explorer reachable from the network")
+    try:  # Ctrl-C stops the server (werkzeug returns from it, or it raises here)
+        run(cfg, host=host, port=port, log=log)
+    except KeyboardInterrupt:
+        pass

@@ -49,7 +49,8 @@ from ..control.tuning import (
     sweep_omega_q,
     tuning_curve,
 )
-from ..core.fileio import write_json
+from ..core import provenance
+from ..core.fileio import output_folder, write_json
 from ..io.config import RunConfig
 from ..model.linear import frequencies
 from ..model.motion import ConstantDeceleration, Trapezoid
@@ -67,6 +68,7 @@ __all__ = [
     "Settings",
     "chapter3",
     "reproduce",
+    "reproduce_to",
     "run_cases",
     "suppression_summary",
 ]
@@ -301,16 +303,12 @@ def _psd_caption(case: Case, sp: dict[str, Any]) -> str:
 def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
     import matplotlib.pyplot as plt
 
-    from ..core.version import __version__
-
     fig.savefig(
         out / f"{name}.png",
         dpi=100,
-        metadata={
-            "Software": f"beamcart {__version__}",
-            "Description": f"thesis reproduction figure {name}; rerun: beamcart "
-            "reproduce (see summary.json)",
-        },
+        metadata=provenance.image_metadata(
+            f"thesis reproduction figure {name}; rerun: beamcart reproduce (see summary.json)"
+        ),
     )
     plt.close(fig)
     written.append(name)
@@ -805,7 +803,8 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run every case and write every figure, ``summary.json`` and ``report.html`` into ``out_dir``.
 
-    ``out_dir`` must exist; the CLI builds it in a temporary folder and moves it into place.
+    ``out_dir`` must exist; :func:`reproduce_to` builds it in a temporary folder and moves it into
+    place.
     """
     from .report import write_report
 
@@ -859,26 +858,56 @@ def reproduce(
     animations = _animations(results, cases, out, st, say)
     studies, study_captions = _studies(out, written)
     captions.update(study_captions)
-    from ..core.version import __version__
-
-    summary: dict[str, Any] = {
-        "beamcart_version": __version__,
-        "mode": "quick" if quick else "full",
-        "settings": dataclasses.asdict(st),
-        "wall_time_s": None,
-        "chapter3": ch3,
-        "cases": cases,
-        "suppression": suppression,
-        "figures": sorted(written, key=_fig_key),
-        "captions": {k: captions[k] for k in written if k in captions},
-        "animations": animations,
-        "studies": studies,
-    }
+    summary: dict[str, Any] = provenance.record(
+        {
+            "mode": "quick" if quick else "full",
+            "settings": dataclasses.asdict(st),
+            "wall_time_s": None,
+            "chapter3": ch3,
+            "cases": cases,
+            "suppression": suppression,
+            "figures": sorted(written, key=_fig_key),
+            "captions": {k: captions[k] for k in written if k in captions},
+            "animations": animations,
+            "studies": studies,
+        }
+    )
     summary["wall_time_s"] = time.perf_counter() - t0
     write_json(out / "summary.json", summary)
     say("report")
     write_report(out, summary)
     return summary
+
+
+def reproduce_to(
+    out: str | Path,
+    force: bool = False,
+    quick: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Build the output folder ``out`` with :func:`reproduce` (``beamcart reproduce``).
+
+    The folder is built beside ``out`` and moved into place when complete
+    (:func:`beamcart.core.fileio.output_folder`): a failure or Ctrl-C leaves ``out`` as it was.
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder.
+    force : bool
+        Replace an existing folder that beamcart wrote.
+    quick : bool
+        Shorter FFTs and the default tolerance (every figure is still made).
+    progress : callable, optional
+        Receives one line per stage.
+
+    Returns
+    -------
+    dict
+        What ``summary.json`` holds.
+    """
+    with output_folder(out, force) as folder:
+        return reproduce(folder, quick=quick, progress=progress)
 
 
 def _fig_key(name: str) -> tuple[int, int, str]:

@@ -209,6 +209,21 @@ class RunConfig:
         """
         return digest(self.record())
 
+    def provenance_record(self) -> dict[str, Any]:
+        """Return the config's part of every record written about it (JSON and sweep records).
+
+        Returns
+        -------
+        dict
+            ``config_sha256`` (:meth:`digest`), ``config`` (:meth:`to_dict`) and, for a config in
+            SI units, ``physical_units`` (:attr:`provenance`: the physical inputs and scales).
+        """
+        return {
+            "config_sha256": self.digest(),
+            "config": self.to_dict(),
+            **({"physical_units": self.provenance} if self.provenance else {}),
+        }
+
     def simulate(self, progress: bool = False) -> Any:
         """Run it (:func:`beamcart.simulate` on the plant, the controller bound to the model).
 
@@ -383,6 +398,106 @@ def si_factor(kind: str, scales: Scales, cart_mass: float) -> float:
         "damping": scales.time / cart_mass,
         "force": 1.0 / scales.force,
     }[kind]
+
+
+#: The kind of quantity (:data:`SI_UNITS`) of each design variable, limit and result that a gain
+#: design of an SI config reads and reports in SI units (:func:`design_from_si`,
+#: :func:`design_si_record`); the detunings are ratios, the same in every unit.
+DESIGN_SI_KINDS = {
+    "kdp": "damping",
+    "kdq": "damping",
+    "stroke_p": "length",
+    "stroke_q": "length",
+    "force_p": "force",
+    "force_q": "force",
+    "settling": "time",
+}
+
+
+def _design_factor(cfg: RunConfig, name: str) -> float:
+    return cfg.si_factor(DESIGN_SI_KINDS[name]) if name in DESIGN_SI_KINDS else 1.0
+
+
+def design_from_si(
+    cfg: RunConfig,
+    bounds: dict[str, tuple[float, float]] | None,
+    constraints: dict[str, float],
+    objective_time: float | None,
+) -> tuple[dict[str, tuple[float, float]] | None, dict[str, float], float | None]:
+    """Convert a gain design's inputs from the config's units to beamcart's (eq. 2.1).
+
+    For a config in SI units (``[physical]``) the velocity gains are in N s/m, strokes in m,
+    forces in N and the objective time in s; for any other config the values are returned as
+    given (every factor is 1).
+
+    Parameters
+    ----------
+    cfg : RunConfig
+        The design's run config.
+    bounds : dict, optional
+        ``{variable: (lo, hi)}`` (:func:`beamcart.analysis.design.optimize_gains`).
+    constraints : dict
+        ``{name: upper limit}``.
+    objective_time : float, optional
+        Time of the ``tip_envelope`` objective.
+
+    Returns
+    -------
+    (bounds, constraints, objective_time)
+        Nondimensional, for :func:`~beamcart.analysis.design.optimize_gains`.
+    """
+    if bounds is not None:
+        bounds = {
+            k: (lo * _design_factor(cfg, k), hi * _design_factor(cfg, k))
+            if k in DESIGN_SI_KINDS
+            else (lo, hi)
+            for k, (lo, hi) in bounds.items()
+        }
+    limits = {k: v * _design_factor(cfg, k) for k, v in constraints.items()}
+    t = None if objective_time is None else objective_time * cfg.si_factor("time")
+    return bounds, limits, t
+
+
+def design_si_record(
+    cfg: RunConfig,
+    design: Any,
+    bounds: dict[str, tuple[float, float]] | None,
+    constraints: dict[str, float],
+) -> dict[str, Any]:
+    """Return the SI entries of ``design.json`` for a config in SI units (``{}`` otherwise).
+
+    Parameters
+    ----------
+    cfg : RunConfig
+        The design's run config.
+    design : GainDesign
+        The result of :func:`~beamcart.analysis.design.optimize_gains`.
+    bounds, constraints : dict
+        The inputs as given, in SI units (:func:`design_from_si`).
+
+    Returns
+    -------
+    dict
+        ``bounds_si`` and ``constraints_si`` as given (the limits keyed ``<name>_<unit>``),
+        ``optimum_si`` (the gains in N s/m) and ``at_optimum_si`` (strokes in m, forces in N,
+        the settling time in s).
+    """
+    if cfg.scales is None:
+        return {}
+
+    def key(name: str) -> str:
+        return f"{name}_{SI_UNITS[DESIGN_SI_KINDS[name]]}"
+
+    shown = ("stroke_p", "stroke_q", "force_p", "force_q", "settling")
+    return {
+        "bounds_si": bounds,
+        "constraints_si": {key(k): v for k, v in constraints.items()},
+        "optimum_si": {
+            k: v / _design_factor(cfg, k) if k in DESIGN_SI_KINDS else v
+            for k, v in design.optimum.items()
+        },
+        "at_optimum_si": {key(k): design.at_optimum[k] / _design_factor(cfg, k) for k in shown},
+    }
 
 
 def physical_to_nondimensional(data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:

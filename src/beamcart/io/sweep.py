@@ -51,6 +51,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core import provenance
 from ..core.executors import (
     EXECUTORS,
     INTERRUPTED_MESSAGE,
@@ -60,7 +61,6 @@ from ..core.executors import (
     stop_requested,
 )
 from ..core.fileio import atomic_write, digest, write_text
-from ..core.version import __version__
 from .config import ConfigError, RunConfig, parse_config, read_toml
 
 __all__ = ["EXECUTORS", "Sweep", "SweepInterrupted", "load_sweep", "run_sweep"]
@@ -79,12 +79,22 @@ class SweepInterrupted(KeyboardInterrupt):
         Runs whose record exists (finished before or during this call).
     total : int
         Runs of the sweep.
+
+    Attributes
+    ----------
+    out : Path or None
+        The sweep folder, when :func:`beamcart.io.jobs.sweep` ran it.
+    rebuilding : bool
+        Whether the sweep was being rebuilt beside ``out`` (``force``): ``out`` is unchanged and
+        nothing is kept; otherwise the finished runs are recorded and the same call resumes.
     """
 
     def __init__(self, done: int, total: int) -> None:
         super().__init__(f"sweep interrupted ({done} of {total} runs done)")
         self.done = done
         self.total = total
+        self.out: Path | None = None
+        self.rebuilding = False
 
 
 @dataclass(frozen=True)
@@ -314,9 +324,7 @@ def _run_one(item: tuple[int, dict[str, Any]], runs_dir: str) -> dict[str, Any]:
         raise KeyboardInterrupt  # stopped by Ctrl-C: not a result, the run is redone on resume
     record = {
         "index": index,
-        "config_sha256": sha,
-        "config": cfg.to_dict(),
-        **({"physical_units": cfg.provenance} if cfg.provenance else {}),
+        **cfg.provenance_record(),
         "row": row,
         "wall_time_s": time.perf_counter() - t0,
         "pid": os.getpid(),
@@ -457,7 +465,7 @@ def _write_table(
     ds = xr.Dataset(
         data,
         coords={"run": ("run", np.arange(len(rows)), {"long_name": "run index"})},
-        attrs={"Conventions": "CF-1.8", "beamcart_version": __version__, **(attrs or {})},
+        attrs=provenance.netcdf_attrs(attrs),
     )
     atomic_write(
         out / "table.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
@@ -542,13 +550,9 @@ def run_sweep(
     runs_dir.mkdir(parents=True, exist_ok=True)
     if not spec_file.exists():
         text = json.dumps(
-            {
-                "sha256": spec_sha,
-                "beamcart_version": __version__,
-                "base": sweep.base,
-                "runs": list(sweep.runs),
-                "batch_size": sweep.batch_size,
-            },
+            provenance.record(
+                sha256=spec_sha, base=sweep.base, runs=list(sweep.runs), batch_size=sweep.batch_size
+            ),
             indent=1,
         )
         atomic_write(spec_file, lambda tmp: tmp.write_text(text))
