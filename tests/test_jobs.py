@@ -237,8 +237,6 @@ def test_provenance_has_one_home():
     # no module writes the version or the conventions by hand
     pkg = ROOT / "src" / "beamcart"
     allowed = {"core/version.py", "core/provenance.py", "core/jit.py", "__init__.py"}
-    # the slow flow's module is being split elsewhere; its NetCDF attributes are wired later
-    allowed.add("analysis/slowflow.py")
     for f in sorted(pkg.rglob("*.py")):
         rel = f.relative_to(pkg).as_posix()
         text = f.read_text()

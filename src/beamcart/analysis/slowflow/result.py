@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
+from ...core.provenance import netcdf_attrs
 from ...model.params import Scales, System
 from ..metrics import envelope as _metrics_envelope
 from .coefficients import ModalCoefficients, cantilever_basis
@@ -26,6 +27,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from ...solvers.result import Result
 
 __all__ = ["MODE_NAMES", "SIGNALS", "SlowFlowResult"]
+
+#: What ``slowflow.nc`` says it holds (its ``model`` attribute).
+MODEL = "first-order multiple scales (beamcart.analysis.slowflow)"
 
 #: The resonant modes, in the thesis's numbering (A.9): 1 the p mode, 2 and 3 the upper and
 #: lower mode of the (q, beam-1) pair.
@@ -265,8 +269,6 @@ class SlowFlowResult:
         """
         import xarray as xr
 
-        from ...core.version import __version__
-
         ts, sig = self.samples()
         r = N_RES
         data: dict[str, Any] = {
@@ -332,17 +334,17 @@ class SlowFlowResult:
                     scales.time_to_si(tt),
                     {"long_name": "time", "units": "s", "standard_name": "time"},
                 )
-        attrs = {
-            **{f"system_{k}": v for k, v in self.system.to_dict().items()},
-            "step": self.step,
-            "integrator": self.integrator,
-            "complete": int(self.complete),
-            "window": self.window,
-            "wall_time": self.wall_time,
-            "model": "first-order multiple scales (beamcart.slowflow)",
-            "beamcart_version": __version__,
-            "Conventions": "CF-1.8",
-        }
+        attrs = netcdf_attrs(
+            {
+                **{f"system_{k}": v for k, v in self.system.to_dict().items()},
+                "step": self.step,
+                "integrator": self.integrator,
+                "complete": int(self.complete),
+                "window": self.window,
+                "wall_time": self.wall_time,
+                "model": MODEL,
+            }
+        )
         if scales is not None:
             attrs.update(
                 scale_length_m=scales.length, scale_time_s=scales.time, scale_mass_kg=scales.mass
