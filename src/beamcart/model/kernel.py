@@ -154,6 +154,13 @@ NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
 #: ~5 s of a cold run's compile); the run-time test of ``par[P_EXACT]`` stays inside. Results
 #: are the same bit for bit: only code that a small-slope run never executed is left out.
 EXACT_ARG = True
+#: Flags of the large-amplitude routines that allocate (:func:`_exact_parts` and its callers):
+#: compiled with reference counts whoever calls them first. numba compiles a callee with its
+#: caller's flags unless the callee states its own, so without this the first large-amplitude
+#: compile from a :data:`NO_REFCOUNT` routine (the loop, ``rhs_call``, the diagnostics) fails
+#: to type their allocation; it used to pass only because a small-slope run had compiled them
+#: first, from a routine with reference counts.
+WITH_REFCOUNT: dict[str, Any] = {"_nrt": True}
 
 
 class KernelData(NamedTuple):
@@ -502,7 +509,7 @@ def _freeze_mass_rows(M, f, n) -> None:
         M[2 + i, 1] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, **WITH_REFCOUNT)
 def _exact_parts(y, par, stiff, k, ph, s, sd, sdd, th, vt, a1, c2):
     """Beam terms and mass kinematics of the large-amplitude formulation (:mod:`.exact`)."""
     n = stiff.size
@@ -522,7 +529,7 @@ def _exact_parts(y, par, stiff, k, ph, s, sd, sdd, th, vt, a1, c2):
     return Mb, hb, gb, J, tu, v4, kin
 
 
-@njit(cache=True)
+@njit(cache=True, **WITH_REFCOUNT)
 def _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2) -> int:
     """Accelerations of ``formulation = "large_amplitude"`` (:mod:`beamcart.exact`).
 
@@ -580,7 +587,7 @@ def _accel_exact(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2) ->
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, **WITH_REFCOUNT)
 def _accel_exact_dense(y, par, stiff, k, M, f, ph, ev, gv, sd, sdd, th, vt, a1, c2) -> int:
     """:func:`_accel_exact` the assembled way: the reference it is tested against.
 
@@ -909,7 +916,7 @@ def _power_at_frame(y, par, stiff, ph, gv, sd, sdd, th, vt, a1, c2, out) -> None
     )
 
 
-@njit(cache=True)
+@njit(cache=True, **WITH_REFCOUNT)
 def _energy_power_exact(y, par, stiff, k, ph, gv, s, sd, sdd, th, vt, a1, c2, out, which) -> None:
     """Energy parts (``which = 0``) or powers (``which = 1``) of the large-amplitude formulation.
 
@@ -1121,11 +1128,8 @@ class Kernel:
         """
         dy = np.empty_like(y)
         d, w = self.data, self.work
-        # the integration loop's own compiled call for a small-slope kernel (one less RHS to
-        # compile); the large-amplitude one needs an entry with reference counts, since numba
-        # would compile its allocating callees without them under rhs_call
-        call = rhs_call if self.exact is None else rhs_arrays
-        st = (rhs_reference_arrays if reference else call)(
+        # rhs_call: the compiled call the integration loop uses too (one RHS less to compile)
+        st = (rhs_reference_arrays if reference else rhs_call)(
             float(t), y, dy, d.par, d.stiff, d.k, d.bb, d.bc, d.mb, d.mc, d.gb, d.gc,
             w.M, w.f, w.ph, w.ev, w.gv, self.exact,
         )  # fmt: skip
