@@ -570,6 +570,24 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------------------- warm
+def _add_warm(p: argparse.ArgumentParser) -> None:
+    del p  # no arguments: it compiles every kernel a session may use
+
+
+def _cmd_warm(args: argparse.Namespace) -> int:
+    from .warm import warm
+
+    def show(name: str, seconds: float) -> None:
+        if not args.quiet:
+            print(f"  {seconds:6.1f} s  {name}", flush=True)
+
+    report = warm(show)
+    if not args.quiet:
+        print(f"compiled-code cache ready in {report.total:.1f} s")
+    return EXIT_OK
+
+
 _EXAMPLES = {
     "run": "beamcart run examples/set2.toml --out out/set2",
     "validate": "beamcart validate examples/set2.toml",
@@ -578,6 +596,7 @@ _EXAMPLES = {
         "  beamcart tune --m 1 --profile trapezoid --out out/tuning"
     ),
     "reproduce": "beamcart reproduce --quick --out out/demo",
+    "warm": "beamcart warm",
     "sweep": "beamcart sweep examples/sweep_gains.toml --out out/sweep --workers 2",
     "frequencies": "beamcart frequencies --m 1 --s 0.5 --omega-q 2.4 --omega-p 4.2 --n-modes 8",
     "plot": "beamcart plot out/set2/response.nc --out set2.png",
@@ -639,6 +658,11 @@ COMMANDS: dict[
         "slow flow (multiple scales): envelopes of a traverse in milliseconds, over the full model",
         _add_slowflow,
         _cmd_slowflow,
+    ),
+    "warm": (
+        "compile every kernel now (into the per-user cache), so later commands start at once",
+        _add_warm,
+        _cmd_warm,
     ),
 }
 
