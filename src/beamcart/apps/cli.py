@@ -6,7 +6,8 @@ parses, calls one library function (:mod:`beamcart.io.jobs`,
 it returns and chooses the exit status: this is the only module that knows exit codes. Errors
 in the input (a bad config, a bad value: a ``ValueError`` of the library) print one line
 ``beamcart: error: ...`` and exit with status 2, without a traceback and without writing
-anything.
+anything. A full disk (:class:`~beamcart.core.fileio.DiskFullError`) prints its one line and
+exits with status 1; the library has removed its temporaries and kept the earlier output.
 """
 
 from __future__ import annotations
@@ -719,10 +720,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.quiet and args.verbose:
         print("beamcart: error: --quiet and --verbose exclude each other", file=sys.stderr)
         return EXIT_USAGE
+    from ..core.fileio import DiskFullError
+
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             return int(args.handler(args))
+    except DiskFullError as exc:  # no space (or quota) left: nothing replaced, nothing left over
+        print(f"beamcart: error: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except ValueError as exc:  # bad input, found by the library: the message names the field
         print(f"beamcart: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

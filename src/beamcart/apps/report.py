@@ -19,7 +19,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-from ..core.fileio import atomic_write
+from ..core.fileio import write_text
 
 __all__ = ["write_report"]
 
@@ -243,4 +243,4 @@ def write_report(out: Path, summary: dict[str, Any]) -> Path:
     parts.append(_CHECK)
     parts.append("</body></html>")
     text = "\n".join(parts)
-    return atomic_write(out / "report.html", lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    return write_text(out / "report.html", text)

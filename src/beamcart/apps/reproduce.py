@@ -50,7 +50,7 @@ from ..control.tuning import (
     tuning_curve,
 )
 from ..core import provenance
-from ..core.fileio import output_folder, write_json
+from ..core.fileio import output_folder, write_figure, write_json
 from ..io.config import RunConfig
 from ..model.linear import frequencies
 from ..model.motion import ConstantDeceleration, Trapezoid
@@ -303,8 +303,9 @@ def _psd_caption(case: Case, sp: dict[str, Any]) -> str:
 def _save(fig: Any, out: Path, name: str, written: list[str]) -> None:
     import matplotlib.pyplot as plt
 
-    fig.savefig(
+    write_figure(
         out / f"{name}.png",
+        fig,
         dpi=100,
         metadata=provenance.image_metadata(
             f"thesis reproduction figure {name}; rerun: beamcart reproduce (see summary.json)"

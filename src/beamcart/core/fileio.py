@@ -13,7 +13,13 @@ The rules every command follows (``docs/robustness.md``):
   files, :data:`MARKERS`, carrying beamcart's version), never the current directory, one of its
   parents, the home directory or a filesystem root;
 * files and folders get the permissions the user's umask gives (0666/0777 masked), as any other
-  program's would.
+  program's would;
+* a full disk (``ENOSPC``) or an exhausted quota (``EDQUOT``) is one :class:`DiskFullError` with
+  a one-line message naming the file: every file is built in memory first where that is cheap
+  (:func:`write_bytes`, :func:`write_netcdf`, :func:`write_figure`), its size checked against
+  the free space before anything is written (:func:`check_free_space`), and a write that fails
+  all the same is caught by :func:`atomic_write` and :func:`output_folder`, which remove their
+  temporaries and leave the destination as it was.
 
 This module imports no other beamcart module but :mod:`beamcart.core.provenance` (the key by
 which a folder is known for beamcart's).
@@ -22,6 +28,7 @@ which a folder is known for beamcart's).
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import hashlib
 import json
@@ -29,23 +36,32 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 from .provenance import VERSION_KEY
 
 __all__ = [
+    "DISK_FULL",
     "MARKERS",
+    "MIN_OUTPUT_BYTES",
+    "DiskFullError",
     "OutputDir",
     "OutputError",
     "atomic_write",
     "canonical_json",
+    "check_free_space",
     "digest",
+    "disk_full_errno",
+    "free_bytes",
     "json_default",
     "output_folder",
     "pid_alive",
+    "write_bytes",
+    "write_figure",
     "write_json",
+    "write_netcdf",
     "write_text",
 ]
 
@@ -69,6 +85,176 @@ _PSEUDO_FILESYSTEMS = ("proc", "sys", "dev")
 
 class OutputError(ValueError):
     """An output path that cannot (or must not) be written; the message says why."""
+
+
+#: The errors of a full disk, and how messages name them.
+DISK_FULL = {errno.ENOSPC: "no space left on device", errno.EDQUOT: "disk quota exceeded"}
+#: Their C-library texts, for libraries that pass them on in a message only (ffmpeg's stderr)
+_DISK_FULL_TEXT = {errno.ENOSPC: "No space left on device", errno.EDQUOT: "Disk quota exceeded"}
+
+#: Free bytes below which :func:`output_folder` refuses before the command computes anything:
+#: the smallest output folder a command writes (``design --no-plot`` of a 3-point grid) holds
+#: 20 kB.
+MIN_OUTPUT_BYTES = 16 * 1024
+
+
+class DiskFullError(OSError):
+    """A file beamcart writes did not fit: no space left on its device, or the quota is used up.
+
+    ``str()`` is the one line the CLI prints: ``no space left on device writing <path>: N bytes
+    needed, M free`` (the numbers where they are known). Whoever raised it removed the
+    temporaries it made and left the destination as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (or output folder) being written, as the user named it.
+    needed : int, optional
+        Bytes it needs on the device, if known.
+    free : int, optional
+        Bytes free there, if a check before writing measured them.
+    code : int
+        ``errno.ENOSPC`` or ``errno.EDQUOT``.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        needed: int | None = None,
+        free: int | None = None,
+        code: int = errno.ENOSPC,
+    ) -> None:
+        super().__init__(code, DISK_FULL.get(code, os.strerror(code)), str(path))
+        self.path = Path(path)
+        self.needed = needed
+        self.free = free
+
+    def __str__(self) -> str:
+        text = f"{self.strerror} writing {self.path}"
+        if self.needed is not None:
+            text += f": {self.needed} bytes needed"
+            if self.free is not None:
+                text += f", {self.free} free"
+        return text
+
+    def __reduce__(self) -> Any:
+        # a sweep's process or Dask worker raises it; the caller gets it back unpickled
+        return (type(self), (str(self.path), self.needed, self.free, self.errno))
+
+    def moved(self, src: Path, dest: Path) -> DiskFullError:
+        """Return the same error naming ``dest`` for a path inside ``src`` (a folder being built).
+
+        Parameters
+        ----------
+        src, dest : Path
+            The hidden folder a command writes into, and its destination.
+
+        Returns
+        -------
+        DiskFullError
+        """
+        try:
+            rel = self.path.relative_to(src)
+        except ValueError:
+            return self
+        path = dest if rel == Path() else dest / rel
+        return DiskFullError(path, self.needed, self.free, self.errno or errno.ENOSPC)
+
+
+def disk_full_errno(exc: BaseException) -> int | None:
+    """Tell whether ``exc`` comes from a full disk: the errno (ENOSPC, EDQUOT) or None.
+
+    Looks through the exceptions it was raised from or during (``__cause__``, ``__context__``):
+    h5py, Pillow and matplotlib raise the ``OSError`` of the failed write, or another error
+    while handling it. An ``OSError`` that only says so in its text (a subprocess's message
+    passed on) counts too.
+
+    Parameters
+    ----------
+    exc : BaseException
+        Any exception; a ``KeyboardInterrupt`` or ``SystemExit`` is never a full disk.
+
+    Returns
+    -------
+    int or None
+    """
+    if not isinstance(exc, Exception):
+        return None
+    seen: set[int] = set()
+    todo: list[BaseException] = [exc]
+    while todo:
+        e = todo.pop()
+        if id(e) in seen:
+            continue
+        seen.add(id(e))
+        if isinstance(e, OSError):
+            if e.errno in DISK_FULL:
+                return int(e.errno)
+            for code, text in _DISK_FULL_TEXT.items():
+                if text in str(e):
+                    return code
+        todo += [c for c in (e.__cause__, e.__context__) if c is not None]
+    return None
+
+
+def _as_disk_full(
+    exc: BaseException, path: Path, needed: int | None = None
+) -> DiskFullError | None:
+    """``exc`` as a :class:`DiskFullError` about ``path`` (None if it is not a full disk)."""
+    if isinstance(exc, DiskFullError):
+        return exc
+    code = disk_full_errno(exc)
+    return None if code is None else DiskFullError(path, needed, code=code)
+
+
+def free_bytes(path: str | Path) -> int | None:
+    """Bytes that can still be written on the filesystem holding ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file or folder, existing or not (its nearest existing ancestor is asked).
+
+    Returns
+    -------
+    int or None
+        What an unprivileged user may use (``df``'s "Available"); for root, also the blocks the
+        filesystem reserves for it. None if the filesystem cannot tell.
+    """
+    p = Path(path).absolute()
+    while not p.exists() and p.parent != p:
+        p = p.parent
+    try:
+        st = os.statvfs(p)
+    except OSError:
+        return None
+    blocks = st.f_bfree if os.geteuid() == 0 else st.f_bavail
+    return int(blocks * st.f_frsize)
+
+
+def check_free_space(path: str | Path, size: int) -> None:
+    """Refuse to write ``size`` bytes at ``path`` if its filesystem has not that much free.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to be written (or an output folder); named in the message.
+    size : int
+        Its size in bytes. The check asks for it in whole 4 KiB blocks plus one more (the
+        file's metadata), which is what a filesystem takes for it.
+
+    Raises
+    ------
+    DiskFullError
+        ``... writing <path>: N bytes needed, M free``; nothing was written.
+    """
+    free = free_bytes(path)
+    if free is None:
+        return
+    block = 4096
+    needed = (-(-int(size) // block) + 1) * block
+    if needed > free:
+        raise DiskFullError(path, needed, free)
 
 
 def _umask() -> int:
@@ -136,7 +322,14 @@ def digest(data: Any) -> str:
     return hashlib.sha256(canonical_json(data).encode()).hexdigest()
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], Any]) -> Path:
+def _check_room(dest: Path) -> None:
+    """Refuse an output folder on a filesystem with less than :data:`MIN_OUTPUT_BYTES` free."""
+    free = free_bytes(dest)
+    if free is not None and free < MIN_OUTPUT_BYTES:
+        raise DiskFullError(dest, MIN_OUTPUT_BYTES, free)
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], Any], size: int | None = None) -> Path:
     """Call ``write(tmp_path)``, then rename the temporary file onto ``path`` atomically.
 
     Parameters
@@ -145,11 +338,21 @@ def atomic_write(path: str | Path, write: Callable[[Path], Any]) -> Path:
         Destination file; its folder is created if needed.
     write : callable
         Writes the content to the path it is given.
+    size : int, optional
+        The bytes ``write`` will write, if known: checked against the free space first
+        (:func:`check_free_space`).
 
     Returns
     -------
     Path
         ``path``.
+
+    Raises
+    ------
+    DiskFullError
+        If the disk has no room for it (before anything is written, when ``size`` is given) or
+        ``write`` failed for want of space (``ENOSPC``, ``EDQUOT``; also raised by a library
+        while handling it).
 
     Notes
     -----
@@ -158,21 +361,47 @@ def atomic_write(path: str | Path, write: Callable[[Path], Any]) -> Path:
     permissions of the umask (``mkstemp`` alone would make it 0600).
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
-        write(Path(tmp))
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if size is not None:
+            check_free_space(path, size)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        try:
+            write(Path(tmp))
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except Exception as exc:
+        full = _as_disk_full(exc, path, size)
+        if full is None:
+            raise
+        raise full from None  # the library's own traceback says no more than the line
     return path
 
 
+def write_bytes(path: str | Path, data: bytes | bytearray | memoryview) -> Path:
+    """Write ``data`` atomically, after checking that it fits (:func:`atomic_write`).
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file.
+    data : bytes-like
+        Content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data), size=memoryview(data).nbytes)
+
+
 def write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) atomically (:func:`atomic_write`).
+    """Write ``text`` (UTF-8) atomically (:func:`write_bytes`).
 
     Parameters
     ----------
@@ -186,7 +415,59 @@ def write_text(path: str | Path, text: str) -> Path:
     Path
         ``path``.
     """
-    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_netcdf(path: str | Path, ds: Any, encoding: Mapping[Any, Any] | None = None) -> Path:
+    """Write an :class:`xarray.Dataset` as NetCDF-4 (h5netcdf) atomically (:func:`write_bytes`).
+
+    The file is built in memory, so its exact size is checked against the free space before
+    anything is written, and HDF5 never writes to a disk that fills up: when it does, h5py's
+    finalizers try to flush the half-written file again and again (a traceback each) and the
+    process ended in a segmentation fault (issue #23).
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file.
+    ds : xarray.Dataset
+        The data.
+    encoding : dict, optional
+        Per-variable encoding (``zlib``, ``_FillValue``, ...), as :meth:`xarray.Dataset.to_netcdf`
+        takes it.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    data = ds.to_netcdf(None, engine="h5netcdf", encoding=encoding)
+    return write_bytes(path, data)
+
+
+def write_figure(path: str | Path, fig: Any, **kwargs: Any) -> Path:
+    """Save a matplotlib figure atomically (:func:`write_bytes`), rendered in memory first.
+
+    Parameters
+    ----------
+    path : str or Path
+        Destination file; its suffix gives the format (``.png``) unless ``format`` is given.
+    fig : matplotlib.figure.Figure
+        The figure.
+    **kwargs
+        For :meth:`~matplotlib.figure.Figure.savefig` (``dpi``, ``metadata``, ...).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    import io
+
+    buf = io.BytesIO()
+    kwargs.setdefault("format", Path(path).suffix.lstrip(".").lower() or "png")
+    fig.savefig(buf, **kwargs)
+    return write_bytes(path, buf.getbuffer())
 
 
 def write_json(path: str | Path, data: Any) -> Path:
@@ -499,17 +780,24 @@ class OutputDir:
         # replace that one as well, so two --force runs racing for one dest never lose a result
         self._seen = _identity(self.dest)
         self.dest.parent.mkdir(parents=True, exist_ok=True)
-        clean_stale(self.dest.parent)
+        clean_stale(self.dest.parent)  # first: a killed run's folder may be what fills the disk
+        _check_room(self.dest)  # before any work: a full disk is refused now, not after it
         self.tmp = Path(
             tempfile.mkdtemp(prefix=f".{self.dest.name}.tmp-{os.getpid()}-", dir=self.dest.parent)
         )
-        os.chmod(self.tmp, 0o777 & ~_umask())
-        # held while the folder is built: clean_stale of any process (even one in another pid
-        # namespace, where our pid means nothing) sees that the folder is in use
-        self._lock_fd: int | None = os.open(self.tmp, os.O_RDONLY)
-        fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        # marks the folder as ours until it is committed: clean_stale removes only such folders
-        (self.tmp / BUILDING_MARKER).touch()
+        self._lock_fd: int | None = None
+        try:
+            os.chmod(self.tmp, 0o777 & ~_umask())
+            # held while the folder is built: clean_stale of any process (even one in another
+            # pid namespace, where our pid means nothing) sees that the folder is in use
+            self._lock_fd = os.open(self.tmp, os.O_RDONLY)
+            fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            # marks the folder as ours until it is committed: clean_stale removes only such
+            # folders
+            (self.tmp / BUILDING_MARKER).touch()
+        except BaseException:  # e.g. no inode left for the marker
+            self.discard()
+            raise
 
     def path(self, name: str) -> Path:
         """Path of ``name`` inside the folder being built.
@@ -625,19 +913,40 @@ def output_folder(dest: str | Path, force: bool, resume: str | None = None) -> I
     OutputError
         From :func:`check_output_path` (before anything is written) or
         :meth:`OutputDir.commit`.
+    DiskFullError
+        If the filesystem holds less than :data:`MIN_OUTPUT_BYTES` free (before anything is
+        done), or a file written in the block did not fit (ENOSPC, EDQUOT): the folder being
+        built is removed, ``dest`` is left as it was, and the message names the file under
+        ``dest`` (or ``dest``).
     """
     if resume is not None:
         d = check_output_path(dest, force=force, resume=resume)
         if not (force and d.is_dir() and any(d.iterdir())):
-            yield d
+            _check_room(d)
+            try:
+                yield d
+            except Exception as exc:  # the files written in place stay: they are complete
+                full = _as_disk_full(exc, d)
+                if full is None:
+                    raise
+                raise full from None
             return
-    out = OutputDir(dest, force)
+    try:
+        out = OutputDir(dest, force)
+    except Exception as exc:
+        full = _as_disk_full(exc, Path(dest))
+        if full is None:
+            raise
+        raise full from None
     try:
         yield out.tmp
         out.commit()
-    except BaseException:
+    except BaseException as exc:
         out.discard()
-        raise
+        full = _as_disk_full(exc, out.dest)
+        if full is None:
+            raise
+        raise full.moved(out.tmp, out.dest) from None
 
 
 def _identity(path: Path) -> tuple[int, int] | None:

@@ -19,13 +19,16 @@ function here: :func:`validate`, :func:`run`, :func:`tune`, :func:`frequencies`,
 Errors are exceptions, never exit codes (those are the CLI's): :class:`ValueError` for bad input
 (nothing is written; the message names the command's option, ``--band = -1.0 must be in (0,
 10]``, as the CLI prints it), :class:`RuntimeError` for a computation that stopped with nothing
-worth writing, :class:`KeyboardInterrupt` for Ctrl-C (:class:`~beamcart.io.sweep.SweepInterrupted`
-for a sweep). Messages a command prints while it works go to ``log`` (one line each).
+worth writing, :class:`~beamcart.core.fileio.DiskFullError` for a full disk (the earlier output
+is kept, no temporary is left), :class:`KeyboardInterrupt` for Ctrl-C
+(:class:`~beamcart.io.sweep.SweepInterrupted` for a sweep). Messages a command prints while it
+works go to ``log`` (one line each).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import math
 import os
@@ -37,7 +40,15 @@ from pathlib import Path
 from typing import Any
 
 from ..core.executors import MAX_WORKERS
-from ..core.fileio import atomic_write, check_output_path, digest, output_folder, write_json
+from ..core.fileio import (
+    check_output_path,
+    digest,
+    output_folder,
+    write_figure,
+    write_json,
+    write_netcdf,
+    write_text,
+)
 from ..core.provenance import image_metadata, made_by_beamcart, record, run_description
 from ..model.linear import MODELS
 from ..model.params import FORMULATIONS, System, check_real
@@ -326,8 +337,9 @@ def run(
         write_json(folder / "summary.json", summary)
         if plot:
             fig = result.plot(title=None if source is None else Path(source).stem)
-            fig.savefig(
+            write_figure(
                 folder / "response.png",
+                fig,
                 dpi=110,
                 metadata=image_metadata(run_description(cfg.digest())),
             )
@@ -439,16 +451,16 @@ def tune(
     if not out:
         return TuneOutput(system, curve=curve)
     with output_folder(out, force) as folder:
-        curve.to_csv(folder / "tuning.csv")
+        csv = io.StringIO()
+        curve.to_csv(csv)
+        write_text(folder / "tuning.csv", csv.getvalue())
         ds = curve.to_xarray()
         inputs = {"system": system.to_dict(), "model": model, "dt": dt}
         ds.attrs.update(inputs=json.dumps(inputs), config_sha256=digest(inputs))
         enc = {v: {"zlib": True, "complevel": 4} for v in ds.data_vars}
-        atomic_write(
-            folder / "tuning.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=enc)
-        )
+        write_netcdf(folder / "tuning.nc", ds, enc)
         fig = curve.plot(coord="s", title=f"tuning curve, m = {m:g} ({model})")
-        fig.savefig(folder / "tuning.png", dpi=110)
+        write_figure(folder / "tuning.png", fig, dpi=110)
         _close(fig)
     return TuneOutput(
         system, curve=curve, dest=Path(out), files=("tuning.csv", "tuning.nc", "tuning.png")
@@ -741,10 +753,10 @@ def design(
         write_json(folder / "design.json", rec)
         ds = result.to_xarray()
         ds.attrs.update(config_sha256=cfg.digest())
-        atomic_write(folder / "landscape.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+        write_netcdf(folder / "landscape.nc", ds)
         if plot:
             for name, fig in (("landscape.png", result.plot()), ("pareto.png", result.pareto())):
-                fig.savefig(folder / name, dpi=110)
+                write_figure(folder / name, fig, dpi=110)
                 _close(fig)
     optimum = rec.get("optimum_si", result.optimum)
     units = {
@@ -910,7 +922,7 @@ def plot(
     result = Result.from_netcdf(src)
     fig = result.plot(title=title or src.stem)
     meta = image_metadata(run_description(result.config_sha256))
-    atomic_write(dest, lambda tmp: fig.savefig(tmp, format="png", dpi=110, metadata=meta))
+    write_figure(dest, fig, format="png", dpi=110, metadata=meta)
     _close(fig)
     return dest
 
@@ -1195,9 +1207,9 @@ def slowflow(
         }
     with output_folder(out, force) as folder:
         write_json(folder / "slowflow.json", slow_record)
-        atomic_write(folder / "slowflow.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf"))
+        write_netcdf(folder / "slowflow.nc", ds)
         if plot:
             fig = slow.plot(res)
-            fig.savefig(folder / "slowflow.png", dpi=110)
+            write_figure(folder / "slowflow.png", fig, dpi=110)
             _close(fig)
     return SlowflowOutput(Path(out), slow, res, t_slow, t_full, slow_record)

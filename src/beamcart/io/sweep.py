@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import io
 import itertools
 import json
 import math
@@ -60,7 +61,7 @@ from ..core.executors import (
     run_items,
     stop_requested,
 )
-from ..core.fileio import atomic_write, digest, write_text
+from ..core.fileio import digest, write_netcdf, write_text
 from .config import ConfigError, RunConfig, parse_config, read_toml
 
 __all__ = ["EXECUTORS", "Sweep", "SweepInterrupted", "load_sweep", "run_sweep"]
@@ -329,8 +330,7 @@ def _run_one(item: tuple[int, dict[str, Any]], runs_dir: str) -> dict[str, Any]:
         "wall_time_s": time.perf_counter() - t0,
         "pid": os.getpid(),
     }
-    text = json.dumps(record, allow_nan=True)
-    atomic_write(path, lambda tmp: tmp.write_text(text))
+    write_text(path, json.dumps(record, allow_nan=True))
     return record
 
 
@@ -467,17 +467,12 @@ def _write_table(
         coords={"run": ("run", np.arange(len(rows)), {"long_name": "run index"})},
         attrs=provenance.netcdf_attrs(attrs),
     )
-    atomic_write(
-        out / "table.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
-    )
-
-    def write_csv(tmp: Path) -> None:
-        with tmp.open("w", encoding="utf-8", newline="") as f:
-            w = csv.writer(f, lineterminator="\n")  # quotes fields with , " or newlines
-            w.writerow(names)
-            w.writerows([_csv_value(r.get(k)) for k in names] for r in rows)
-
-    atomic_write(out / "table.csv", write_csv)
+    write_netcdf(out / "table.nc", ds, encoding)
+    text = io.StringIO(newline="")
+    w = csv.writer(text, lineterminator="\n")  # quotes fields with , " or newlines
+    w.writerow(names)
+    w.writerows([_csv_value(r.get(k)) for k in names] for r in rows)
+    write_text(out / "table.csv", text.getvalue())
 
 
 def run_sweep(
@@ -555,7 +550,7 @@ def run_sweep(
             ),
             indent=1,
         )
-        atomic_write(spec_file, lambda tmp: tmp.write_text(text))
+        write_text(spec_file, text)
 
     def n_done() -> int:
         return sum(_valid_record(_run_file(runs_dir, i, h)) for i, h in enumerate(hashes))

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..core import provenance
-from ..core.fileio import atomic_write, digest
+from ..core.fileio import digest, write_netcdf
 from ..model.basis import ModeBasis, basis_for, beam_field
 from ..model.kernel import (
     D_EB,
@@ -975,12 +975,14 @@ class Result:
         """Write :meth:`to_xarray` to NetCDF (h5netcdf engine), atomically.
 
         ``extra_attrs`` are added to the global attributes (e.g. the config hash); ``outputs``
-        adds the signals at points (:meth:`to_xarray`).
+        adds the signals at points (:meth:`to_xarray`). Through
+        :func:`beamcart.core.fileio.write_netcdf`: a full disk raises
+        :class:`~beamcart.core.fileio.DiskFullError` and leaves ``path`` as it was.
         """
         ds = self.to_xarray(outputs)
         ds.attrs.update(extra_attrs or {})
         enc = {v: {"zlib": True, "complevel": 4} for v in ds.data_vars}
-        return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=enc))
+        return write_netcdf(path, ds, enc)
 
     def plot(self, **kwargs: Any) -> Figure:
         """Time response in the layout of the thesis's Fig. 4.2 (p, q, tip)."""

@@ -17,16 +17,22 @@ A frame at sample time ``t`` draws
 
 The frames are snapped to sample times of the result, so what is drawn is the recorded state,
 never an interpolation. MP4 is written through the ffmpeg binary that the ``imageio-ffmpeg``
-package installs, GIF through Pillow; both carry a ``beamcart`` comment (what ``--force``
-checks before it replaces a file). Only :mod:`numpy`, matplotlib and the writers are needed:
-this module imports ``fileio``, ``params`` and ``basis`` and is duck-typed on results.
+package installs (run here, so that its exit status and its messages are checked: a full disk
+is a :class:`~beamcart.core.fileio.DiskFullError`, never a movie cut short), GIF through Pillow
+(in memory, then written once its size is known to fit); both carry a ``beamcart`` comment (what
+``--force`` checks before it replaces a file). Only :mod:`numpy`, matplotlib and the writers are
+needed: this module imports ``fileio``, ``params`` and ``basis`` and is duck-typed on results.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
+import os
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,7 +41,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..core.fileio import atomic_write
+from ..core.fileio import atomic_write, disk_full_errno, write_bytes
 from ..core.provenance import made_by_beamcart
 from ..model.basis import basis_for
 from ..model.params import check_real, supports
@@ -767,7 +773,7 @@ def animate(
     if fmt == "mp4":
         atomic_write(out, lambda tmp: _write_mp4(tmp, frames_iter(), pixels, fps, comment))
     else:
-        atomic_write(out, lambda tmp: _write_gif(tmp, frames_iter(), fps, comment))
+        write_bytes(out, _gif_bytes(frames_iter(), fps, comment))
     times = np.asarray(result.t)[idx]
     span = float(times[-1] - times[0])
     return Movie(
@@ -786,38 +792,67 @@ def animate(
 def _write_mp4(
     tmp: Path, frames: Any, pixels: tuple[float, float], fps: float, comment: str
 ) -> None:
+    """Encode ``frames`` (RGB arrays) as H.264 into ``tmp`` with imageio-ffmpeg's ffmpeg.
+
+    ffmpeg runs in a session of its own (a Ctrl-C in the terminal reaches beamcart only, which
+    stops it) with its messages captured: a failure is raised, not printed, and a full disk
+    (``No space left on device`` in its messages) is an ``OSError`` with that errno, which
+    :func:`~beamcart.core.fileio.atomic_write` turns into its one-line error. (imageio-ffmpeg's
+    own writer lets ffmpeg print to the terminal and ignores its exit status: a movie cut short
+    by a full disk was kept and the command exited 0.)
+    """
+    from fractions import Fraction
+
     import imageio_ffmpeg
 
-    w = imageio_ffmpeg.write_frames(
-        str(tmp),
-        (round(pixels[0]), round(pixels[1])),
-        fps=fps,
-        codec="libx264",
-        quality=None,
-        macro_block_size=16,
-        ffmpeg_log_level="error",
-        output_params=[
-            "-preset",
-            "veryfast",
-            "-crf",
-            "23",
-            "-metadata",
-            f"comment={comment}",
-            "-movflags",
-            "+faststart",
-            "-f",
-            "mp4",
-        ],
+    cmd = [
+        imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-hide_banner", "-v", "error",
+        "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{round(pixels[0])}x{round(pixels[1])}",
+        "-pix_fmt", "rgb24", "-r", str(Fraction(fps).limit_denominator()), "-i", "-", "-an",
+        "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-preset", "veryfast", "-crf", "23",
+        "-metadata", f"comment={comment}", "-movflags", "+faststart", "-f", "mp4", str(tmp),
+    ]  # fmt: skip
+    p = subprocess.Popen(
+        cmd,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
-    w.send(None)
+    stdin, stderr = p.stdin, p.stderr
+    assert stdin is not None and stderr is not None
+    err: list[bytes] = []
+    # drained while the frames go in: ffmpeg blocks on a full stderr pipe
+    reader = threading.Thread(target=lambda: err.append(stderr.read()), daemon=True)
+    reader.start()
     try:
-        for frame in frames:
-            w.send(frame)
+        try:
+            for frame in frames:
+                stdin.write(np.ascontiguousarray(frame, dtype=np.uint8).tobytes())
+            stdin.close()
+        except BrokenPipeError:  # ffmpeg stopped early: its status and messages say why
+            pass
+        rc = p.wait()
+    except BaseException:  # Ctrl-C or a failing frame: stop ffmpeg, the caller removes tmp
+        p.kill()
+        p.wait()
+        with contextlib.suppress(OSError):
+            stdin.close()
+        raise
     finally:
-        w.close()
+        reader.join(5.0)
+        stderr.close()
+    text = b"".join(err).decode("utf-8", "replace").strip()
+    code = disk_full_errno(OSError(text))
+    if code is not None:
+        raise OSError(code, os.strerror(code), str(tmp))
+    if rc != 0:
+        last = text.splitlines()[-1] if text else "no message"
+        raise RuntimeError(f"ffmpeg could not write the movie (exit status {rc}): {last}")
 
 
-def _write_gif(tmp: Path, frames: Any, fps: float, comment: str) -> None:
+def _gif_bytes(frames: Any, fps: float, comment: str) -> bytes:
+    """Encode ``frames`` (RGB arrays) as an animated GIF with Pillow, in memory."""
     from PIL import Image
 
     images: list[Any] = []
@@ -827,8 +862,9 @@ def _write_gif(tmp: Path, frames: Any, fps: float, comment: str) -> None:
         if palette is None:  # one palette for the whole movie (no flicker between frames)
             palette = im.quantize(colors=64, method=Image.Quantize.MEDIANCUT)
         images.append(im.quantize(palette=palette, dither=Image.Dither.NONE))
+    buf = io.BytesIO()
     images[0].save(
-        tmp,
+        buf,
         format="GIF",
         save_all=True,
         append_images=images[1:],
@@ -838,3 +874,4 @@ def _write_gif(tmp: Path, frames: Any, fps: float, comment: str) -> None:
         disposal=1,
         comment=comment.encode("utf-8"),
     )
+    return buf.getvalue()
