@@ -97,3 +97,72 @@ def test_supports_names_each_end_of_every_boundary():
     assert [b for b, (_, right) in ends.items() if right == "free"] == ["clamped-free"]
     with pytest.raises(ValueError, match="boundary"):
         supports("free-clamped")
+
+
+def _bad_trapezoid_file():
+    from beamcart.io.config import parse_config
+
+    return parse_config({"system": {"m": 1.0}, "motion": {"kind": "trapezoid", "t1": 100.0,
+                         "t2": 50.0, "t3": 400.0}})  # fmt: skip
+
+
+def _fit_tone_band():
+    import numpy as np
+
+    from beamcart.control.estimate import fit_tone
+
+    fit_tone(np.sin(0.3 * np.arange(64.0)), band=(0.5, 0.2))
+
+
+def _frames_start():
+    import numpy as np
+
+    from beamcart.viz.animate import frame_times
+
+    frame_times(np.linspace(0.0, 10.0, 101), start=12.0)
+
+
+def _resample_dt():
+    import numpy as np
+
+    from beamcart.analysis.spectral import resample
+
+    t = np.linspace(0.0, 1.0, 11)
+    resample(t, t, 5.0)
+
+
+def _slowflow_sample_dt():
+    from beamcart import Initial, Stationary
+    from beamcart.analysis.slowflow import solve
+
+    solve(System(), Stationary(0.9), Initial(tip=1e-3, p=0.0, q=0.0), t_end=10.0, sample_dt=20.0)
+
+
+def _kq_too_stiff():
+    from beamcart import ConstantGains, Trapezoid, simulate
+
+    simulate(System(omega_q=8.0), Trapezoid(), t_end=1.0, controller=ConstantGains(kq=100.0))
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: __import__("beamcart").Trapezoid(t1=100.0, t2=50.0),
+         r"motion.t2 = 50.0 is outside the allowed range \[100, inf\] \(the lower bound is "
+         r"motion.t1\)"),
+        (lambda: __import__("beamcart").Trapezoid(t1=100.0, t2=300.0, t3=200.0),
+         r"motion.t3 = 200.0 is outside the allowed range \(300, inf\] \(the lower bound is "
+         r"motion.t2\)"),
+        (_bad_trapezoid_file, r"\[motion\] t2 = 50.0 is outside the allowed range \[100, inf\] "
+                              r"\(the lower bound is motion.t1\)"),
+        (_fit_tone_band, r"band\[1\] = 0.2 .* \(the lower bound is band\[0\]\)"),
+        (_frames_start, r"start = 12.0 .* \(the upper bound is the last sample time of the run\)"),
+        (_resample_dt, r"dt = 5.0 .* \(the upper bound is the length of the record\)"),
+        (_slowflow_sample_dt, r"sample_dt = 20.0 .* \(the upper bound is t_end\)"),
+        (_kq_too_stiff, r"it must be < omega_q\^2 = 64"),
+    ],
+)  # fmt: skip
+def test_a_bound_set_by_another_field_is_named(make, match):
+    """Issue #23 item 5: a range whose bound comes from another field says which field."""
+    with pytest.raises(ValueError, match=match):
+        make()

@@ -488,6 +488,38 @@ def test_cli_slowflow_writes_envelopes_figure_and_timings(tmp_path):
     assert main(["slowflow", str(cfg), "--out", str(out), "--force", "--no-full", "--quiet"]) == 0
 
 
+def test_the_timing_line_says_faster_or_slower_and_first_call_only_once(tmp_path, capsys):
+    """Issue #23 item 5: "0.0091 x less than the full model's 0.16 s" meant 110 times slower,
+    and "(a first call ...)" was printed on every call."""
+    from beamcart.apps.cli import main
+    from beamcart.io import jobs
+
+    first = "(first call, includes compilation and modes along the path)"
+    assert jobs.slowflow_timing(17.6, 0.16, first_call=True) == (
+        f"slow flow 17600.0 ms {first} vs full model 0.16 s: 110 x slower"
+    )
+    assert jobs.slowflow_timing(0.005, 0.5, first_call=False) == (
+        "slow flow 5.0 ms vs full model 0.50 s: 100 x faster"
+    )
+    assert jobs.slowflow_timing(0.02, 0.03, first_call=False).endswith(": 1.5 x faster")
+    assert jobs.slowflow_timing(0.005, None, first_call=True) == f"slow flow 5.0 ms {first}"
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        "[system]\nm = 1.0\nomega_p = 1.6157761520387126\nomega_q = 0.8845472994973476\n"
+        "[motion]\nkind = 'stationary'\ns = 0.9\n[initial]\ntip = 0.001\np = 0.0\nq = 0.0\n"
+        "[solver]\nt_end = 60.0\nsample_dt = 0.05\n"
+    )
+    jobs.slowflow(cfg, tmp_path / "warm", full=False, plot=False)  # this process has called it
+    capsys.readouterr()
+    assert main(["slowflow", str(cfg), "--out", str(tmp_path / "o"), "--no-plot"]) == 0
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    rec = json.loads((tmp_path / "o" / "slowflow.json").read_text())["timings"]
+    ratio = rec["full_s"] / rec["slowflow_s"]
+    word = "faster" if ratio >= 1 else "slower"
+    assert line.startswith("slow flow ") and f" x {word}; wrote " in line, line
+    assert "first call" not in line and "less than" not in line, line
+
+
 def test_cli_slowflow_si_config_reports_si_and_refuses_a_used_out_before_any_work(tmp_path):
     import time
 

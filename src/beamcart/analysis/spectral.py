@@ -55,7 +55,9 @@ def resample(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
         raise ValueError("t must be 1-D with >= 4 samples, matching the first axis of x")
     if np.any(np.diff(t) <= 0):
         raise ValueError("t must be strictly increasing")
-    dt = check_real("dt", dt, lo=0.0, lo_open=True, hi=float(t[-1] - t[0]))
+    dt = check_real(
+        "dt", dt, lo=0.0, lo_open=True, hi=float(t[-1] - t[0]), hi_from="the length of the record"
+    )
     tu = t[0] + dt * np.arange(math.floor((t[-1] - t[0]) / dt + 1e-9) + 1)
     return tu, CubicSpline(t, x, axis=0)(tu)
 

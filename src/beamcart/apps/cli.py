@@ -556,17 +556,7 @@ def _cmd_slowflow(args: argparse.Namespace) -> int:
         band=args.band,
         log=_logger(args),
     )
-    ratio = ""
-    t_slow, t_full = job.slow_time, job.full_time
-    if t_full:
-        x = t_full / t_slow
-        ratio = f", {x:.0f} x" if x >= 10 else f", {x:.2g} x"
-        ratio += f" less than the full model's {t_full:.2f} s"
-    _log(
-        args,
-        f"slow flow in {1e3 * t_slow:.1f} ms (a first call: it includes the modes along the "
-        f"path and any compilation){ratio}; wrote {job.dest}",
-    )
+    _log(args, f"{job.timing}; wrote {job.dest}")
     return EXIT_OK
 
 

@@ -258,7 +258,8 @@ def check_effective_stiffness(system: System, kp: float, kq: float, when: str = 
         if w2 - kk <= 0.0:
             raise ValueError(
                 f"controller.{name} = {kk:g}{when} makes the effective stiffness "
-                f"omega^2 - {name} = {w2 - kk:g} non-positive; it must be < {w2:g}"
+                f"omega^2 - {name} = {w2 - kk:g} non-positive; it must be < omega_{name[1]}^2 = "
+                f"{w2:g}"
             )
 
 

@@ -224,8 +224,13 @@ def _window(n: int, harmonics: int, detrend: str) -> _Window:
 def _check_band(band: Any, hi_limit: float, name: str = "band") -> tuple[float, float]:
     if not isinstance(band, tuple | list | np.ndarray) or len(band) != 2:
         raise ValueError(f"{name} must be a pair (lo, hi), got {band!r}")
-    lo = check_real(f"{name}[0]", band[0], lo=0.0, lo_open=True, hi=hi_limit, hi_open=True)
-    hi = check_real(f"{name}[1]", band[1], lo=lo, lo_open=True, hi=hi_limit)
+    nyq = "the Nyquist frequency pi / dt"
+    lo = check_real(
+        f"{name}[0]", band[0], lo=0.0, lo_open=True, hi=hi_limit, hi_open=True, hi_from=nyq
+    )
+    hi = check_real(
+        f"{name}[1]", band[1], lo=lo, lo_open=True, hi=hi_limit, lo_from=f"{name}[0]", hi_from=nyq
+    )
     return lo, hi
 
 

@@ -71,6 +71,7 @@ __all__ = [
     "plot",
     "run",
     "slowflow",
+    "slowflow_timing",
     "sweep",
     "tune",
     "validate",
@@ -1037,6 +1038,9 @@ class SlowflowOutput:
         Wall seconds of each (``full_time`` None without the full simulation).
     record : dict
         What ``slowflow.json`` holds.
+    first_call : bool
+        Whether this was the process's first slow flow (its time includes compilation and the
+        modes along the path).
     """
 
     dest: Path
@@ -1045,6 +1049,41 @@ class SlowflowOutput:
     slow_time: float
     full_time: float | None
     record: dict[str, Any]
+    first_call: bool = False
+
+    @property
+    def timing(self) -> str:
+        """The timing line ``beamcart slowflow`` prints (:func:`slowflow_timing`)."""
+        return slowflow_timing(self.slow_time, self.full_time, self.first_call)
+
+
+def slowflow_timing(slow_s: float, full_s: float | None, first_call: bool) -> str:
+    """Say how long the slow flow took, against the full model when it ran.
+
+    Parameters
+    ----------
+    slow_s : float
+        Wall seconds of the slow flow.
+    full_s : float or None
+        Wall seconds of the full simulation (None: not run).
+    first_call : bool
+        The process's first slow flow: its time includes compilation and the modes along the
+        path, which later calls in the same process reuse (``docs/slowflow.md``, "Cost").
+
+    Returns
+    -------
+    str
+        ``slow flow X ms [(first call, ...)] [vs full model Y s: Z x faster|slower]``.
+    """
+    line = f"slow flow {1e3 * slow_s:.1f} ms"
+    if first_call:
+        line += " (first call, includes compilation and modes along the path)"
+    if full_s:
+        x = full_s / slow_s
+        z, word = (x, "faster") if x >= 1 else (1 / x, "slower")
+        times = f"{z:.0f}" if z >= 10 else f"{z:.2g}"
+        line += f" vs full model {full_s:.2f} s: {times} x {word}"
+    return line
 
 
 def slowflow(
@@ -1093,6 +1132,7 @@ def slowflow(
 
     from ..analysis.metrics import envelope
     from ..analysis.slowflow import SIGNALS, solve
+    from ..analysis.slowflow.kernel import sf_run
     from ..core.executors import INTERRUPTED_MESSAGE
     from ..solvers.simulate import simulate
 
@@ -1101,6 +1141,7 @@ def slowflow(
         raise ValueError(f"--band = {band!r} must be in (0, 10]")
     check_output_path(out, force)  # before any work
     sc = cfg.scales
+    first_call = not sf_run.signatures  # the compiled kernel not loaded yet in this process
     with warnings.catch_warnings():  # a divergence is the error below, not also a warning
         warnings.filterwarnings("ignore", message="the slow flow diverged")
         slow = solve(
@@ -1200,4 +1241,4 @@ def slowflow(
             fig = slow.plot(res)
             fig.savefig(folder / "slowflow.png", dpi=110)
             _close(fig)
-    return SlowflowOutput(Path(out), slow, res, t_slow, t_full, slow_record)
+    return SlowflowOutput(Path(out), slow, res, t_slow, t_full, slow_record, first_call)

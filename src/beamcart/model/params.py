@@ -76,6 +76,8 @@ def check_real(
     hi: float | None = None,
     lo_open: bool = False,
     hi_open: bool = False,
+    lo_from: str | None = None,
+    hi_from: str | None = None,
 ) -> float:
     """Return ``value`` as a float after checking it is a finite real in the given range.
 
@@ -89,6 +91,10 @@ def check_real(
         Bounds of the allowed range.
     lo_open, hi_open : bool
         Whether the bounds are excluded.
+    lo_from, hi_from : str, optional
+        Where a bound comes from when it is not a constant (another field, e.g.
+        ``"motion.t1"``): a message about that bound names it, ``(the lower bound is
+        motion.t1)``.
 
     Returns
     -------
@@ -115,7 +121,11 @@ def check_real(
         right = ")" if hi_open else "]"
         lo_s = "-inf" if lo is None else f"{lo:g}"
         hi_s = "inf" if hi is None else f"{hi:g}"
-        raise ValueError(f"{name} = {v!r} is outside the allowed range {left}{lo_s}, {hi_s}{right}")
+        src = lo_from if lo_bad else hi_from  # the bound it broke, when another field sets it
+        tail = f" (the {'lower' if lo_bad else 'upper'} bound is {src})" if src else ""
+        raise ValueError(
+            f"{name} = {v!r} is outside the allowed range {left}{lo_s}, {hi_s}{right}{tail}"
+        )
     return v
 
 

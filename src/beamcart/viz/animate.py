@@ -89,6 +89,9 @@ def check_gif_fps(fps: float, name: str = "fps =") -> None:
 
 #: At most this many frames in any movie (a typo in --fps or --speed, not a movie).
 MAX_FRAMES = 100_000
+# where the bounds of a time within the record come from (messages name them)
+_FIRST_SAMPLE = "the first sample time of the run"
+_LAST_SAMPLE = "the last sample time of the run"
 #: Fraction of the beam length the largest exaggerated amplitude may reach with ``"auto"``.
 AUTO_REACH = 0.25
 
@@ -157,8 +160,9 @@ def frame_times(
     if t.size < 2:
         raise ValueError(f"the result has {t.size} samples; a movie needs at least 2")
     fps = check_real("fps", fps, lo=0.0, lo_open=True, hi=120.0)
-    t0 = float(t[0]) if start is None else check_real("start", start, lo=t[0], hi=t[-1])
-    t1 = float(t[-1]) if stop is None else check_real("stop", stop, lo=t[0], hi=t[-1])
+    span = {"lo": t[0], "hi": t[-1], "lo_from": _FIRST_SAMPLE, "hi_from": _LAST_SAMPLE}
+    t0 = float(t[0]) if start is None else check_real("start", start, **span)
+    t1 = float(t[-1]) if stop is None else check_real("stop", stop, **span)
     if t1 <= t0:
         raise ValueError(f"stop = {t1:g} must be after start = {t0:g}")
     if frames is not None and speed is not None:
@@ -426,7 +430,9 @@ class Scene:
         -------
         int
         """
-        t = check_real("t", t, lo=self._t[0], hi=self._t[-1])
+        t = check_real(
+            "t", t, lo=self._t[0], hi=self._t[-1], lo_from=_FIRST_SAMPLE, hi_from=_LAST_SAMPLE
+        )
         i = int(np.clip(np.searchsorted(self._t, t), 1, self._t.size - 1))
         return i - 1 if t - self._t[i - 1] <= self._t[i] - t else i
 

@@ -231,7 +231,7 @@ def solve(
     band = check_real("band", band, lo=0.0, lo_open=True, hi=10.0)
     accuracy = check_real("accuracy", accuracy, lo=1e-4, hi=1.0)
     coef_dt = check_real("coef_dt", coef_dt, lo=1e-3, hi=1e4)
-    sample_dt = check_real("sample_dt", sample_dt, lo=1e-4, hi=t_end)
+    sample_dt = check_real("sample_dt", sample_dt, lo=1e-4, hi=t_end, hi_from="t_end")
     window = check_real("window", window, lo=0.0, lo_open=True)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator = {integrator!r} is not one of {', '.join(INTEGRATORS)}")
@@ -297,7 +297,7 @@ def solve(
         }
         h = min(1.0, accuracy / max(sum(rates.values()), 1e-12))
     else:
-        h = check_real("step", step, lo=1e-6, hi=t_end)
+        h = check_real("step", step, lo=1e-6, hi=t_end, hi_from="t_end")
         rates = {}
     # RK4 steps of at most h per piece of the motion (as _grid(segs, h, 2, 1), times in the kernel)
     steps = np.array([max(1, math.ceil((b - a) / h - 1e-9)) for a, b in segs], dtype=np.int64)
