@@ -409,7 +409,7 @@ def test_track_result_exports_and_plots():
     t = np.arange(0.0, 40.0, DT)
     tr = track(SineFit(window=10.0, hop=10), np.cos(3.0 * t), DT, band=lambda _t: (2.0, 4.0))
     ds = tr.to_xarray()
-    assert ds["omega_hat"].attrs["units"] == "rad per unit nondimensional time"
+    assert ds["omega_hat"].attrs["units"] == "1"  # rad per unit of tau: nondimensional
     assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["lag"] == pytest.approx(4.975)
     assert np.isnan(ds["omega_hat"].values[0]) and ds["omega_hat"].values[-1] == pytest.approx(3)
     fig = tr.plot(reference=(t, np.full(t.size, 3.0)))

@@ -229,9 +229,10 @@ def test_design_si_conversion_lives_with_the_config():
 def test_provenance_has_one_home():
     r = provenance.record({"a": 1}, b=2)
     assert list(r) == ["beamcart_version", "a", "b"]
-    attrs = provenance.netcdf_attrs(model="x")
-    assert list(attrs) == ["Conventions", "beamcart_version", "model"]
-    assert attrs["Conventions"] == "CF-1.8"
+    attrs = provenance.netcdf_attrs(model="x", title="t")
+    assert list(attrs) == ["Conventions", "title", "history", "source", "references",
+                           "beamcart_version", "model"]  # fmt: skip
+    assert attrs["Conventions"] == "CF-1.8" and provenance.SOFTWARE in attrs["history"]
     assert provenance.made_by_beamcart(provenance.SOFTWARE + "; config sha256 0")
     assert not provenance.made_by_beamcart("Matplotlib version3.9")
     # no module writes the version or the conventions by hand

@@ -37,7 +37,7 @@ def test_result_signals(short_run):
 def test_xarray_and_netcdf_roundtrip(short_run, tmp_path):
     ds = short_run.to_xarray()
     assert set(["p", "q", "tip", "alpha", "energy", "s"]) <= set(ds.data_vars)
-    assert json.loads(ds.attrs["system"])["m"] == 1.0
+    assert json.loads(ds.attrs["config"])["system"]["m"] == 1.0
     path = short_run.to_netcdf(tmp_path / "r.nc")
     back = xr.open_dataset(path, engine="h5netcdf")
     assert_allclose(back["tip"].values, short_run.tip)

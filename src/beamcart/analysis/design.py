@@ -765,16 +765,24 @@ class GainDesign:
 
         import xarray as xr
 
+        # nondimensional (eq. 2.1): CF units "1", the scale in the long name ("l" would be the
+        # litre to a UDUNITS reader, and "tau" or "E I" are no units at all)
         units = {
-            "beam_energy": ("time integral of the beam's mechanical energy", "E I / l * tau"),
-            "settling": ("5 % settling time of the tip envelope (capped at t_end)", "tau"),
-            "tip_envelope": (f"tip envelope at t = {self.objective_time:g}", "l"),
-            "stroke_p": ("peak |p - p_e|", "l"),
-            "stroke_q": ("peak |q - q_e|", "l"),
-            "force_p": ("peak actuator force on p", "E I / l^2"),
-            "force_q": ("peak actuator force on q", "E I / l^2"),
-            "kdp": ("velocity gain K_dp", "1 / tau"),
-            "kdq": ("velocity gain K_dq", "1 / tau"),
+            "beam_energy": (
+                "time integral of the beam's mechanical energy (units of E I / l * tau)",
+                "1",
+            ),
+            "settling": (
+                "5 % settling time of the tip envelope, capped at t_end (units of tau)",
+                "1",
+            ),
+            "tip_envelope": (f"tip envelope at t = {self.objective_time:g} (units of l)", "1"),
+            "stroke_p": ("peak |p - p_e| (units of l)", "1"),
+            "stroke_q": ("peak |q - q_e| (units of l)", "1"),
+            "force_p": ("peak actuator force on p (units of E I / l^2)", "1"),
+            "force_q": ("peak actuator force on q (units of E I / l^2)", "1"),
+            "kdp": ("velocity gain K_dp (units of 1 / tau)", "1"),
+            "kdq": ("velocity gain K_dq (units of 1 / tau)", "1"),
             "detune_p": ("relative detuning of omega_p from 2 Omega_3", "1"),
             "detune_q": ("relative detuning of omega_q from omega_q*", "1"),
             "wall_time_s": ("wall time of the evaluation", "s"),
@@ -791,7 +799,7 @@ class GainDesign:
         data["complete"] = (
             "point",
             np.array([bool(p.get("complete")) for p in self.points]),
-            {"long_name": "the run reached its end"},
+            {"long_name": "the run reached its end (1) or stopped early (0)", "units": "1"},
         )
         coords: dict[str, Any] = {}
         land = self.landscape()
@@ -801,7 +809,7 @@ class GainDesign:
                 coords[f"grid_{v}"] = (
                     f"grid_{v}",
                     axis,
-                    {"long_name": f"{units[v][0]} (global grid)", "units": units[v][1]},
+                    {"long_name": f"{units[v][0]}, global grid", "units": units[v][1]},
                 )
             for name in (*OBJECTIVES, *CONSTRAINTS):
                 z = self._grid_of(name)
@@ -813,7 +821,11 @@ class GainDesign:
                 )
         from ..core.provenance import netcdf_attrs
 
-        attrs = netcdf_attrs(title="beamcart gain design", design=json.dumps(self.to_dict()))
+        attrs = netcdf_attrs(
+            title="beamcart gain design: objective and constraints at each evaluated point and "
+            "on the global grid",
+            design=json.dumps(self.to_dict()),
+        )
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def plot(self, ax: Any = None, log: bool = True) -> Any:

@@ -970,10 +970,14 @@ class Track:
 
         from ..core.provenance import netcdf_attrs
 
-        rad = "rad per unit nondimensional time"
+        rad = "1"  # rad per unit of tau: nondimensional ("tau" is no udunits unit)
         return xr.Dataset(
             {
-                "omega_hat": ("t", self.value, {"long_name": "estimated frequency", "units": rad}),
+                "omega_hat": (
+                    "t",
+                    self.value,
+                    {"long_name": "estimated frequency (rad / tau)", "units": rad},
+                ),
                 "confidence": (
                     "t",
                     self.confidence,
@@ -982,11 +986,18 @@ class Track:
                 "omega_std": (
                     "t",
                     self.std,
-                    {"long_name": "nominal standard deviation of the estimate", "units": rad},
+                    {
+                        "long_name": "nominal standard deviation of the estimate (rad / tau)",
+                        "units": rad,
+                    },
                 ),
             },
             coords={"t": ("t", self.t, {"long_name": "nondimensional time t / tau", "units": "1"})},
-            attrs=netcdf_attrs(lag=self.lag, estimator=json.dumps(self.estimator)),
+            attrs=netcdf_attrs(
+                lag=self.lag,
+                estimator=json.dumps(self.estimator),
+                title="beamcart frequency estimate tracked along a run",
+            ),
         )
 
     def plot(self, ax: Any = None, reference: Any = None) -> Figure:

@@ -289,7 +289,11 @@ class TuningCurve:
         data["sigma"] = ((self.coord,), self.sigma, {"long_name": long["sigma"], "units": "1"})
         from ..core.provenance import netcdf_attrs
 
-        attrs = netcdf_attrs(model=self.model)
+        attrs = netcdf_attrs(
+            model=self.model,
+            title="beamcart tuning: the internal-resonance spring frequencies along the cart's "
+            "path",
+        )
         coord_attrs = {"long_name": long.get(self.coord, self.coord), "units": "1"}
         return xr.Dataset(data, coords={self.coord: (self.coord, self.x, coord_attrs)}, attrs=attrs)
 

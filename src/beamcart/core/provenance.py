@@ -6,7 +6,8 @@ same words:
 * a JSON record starts with ``beamcart_version`` (:func:`record`); ``--force`` and the output
   folder rules recognise beamcart's folders by this key (:data:`VERSION_KEY`,
   :func:`beamcart.core.fileio.is_beamcart_folder`);
-* a NetCDF file's global attributes start with ``Conventions = "CF-1.8"`` and
+* a NetCDF file's global attributes start with ``Conventions = "CF-1.8"``, the CF
+  description of the file (``title``, ``history``, ``source``, ``references``) and
   ``beamcart_version`` (:func:`netcdf_attrs`);
 * a figure or movie carries ``Software = "beamcart <version>"`` (:data:`SOFTWARE`,
   :func:`image_metadata`), by which ``beamcart plot`` and ``beamcart animate`` tell their own
@@ -25,7 +26,9 @@ from .version import __version__
 
 __all__ = [
     "CONVENTIONS",
+    "REFERENCES",
     "SOFTWARE",
+    "SOURCE",
     "VERSION_KEY",
     "image_metadata",
     "made_by_beamcart",
@@ -40,6 +43,18 @@ VERSION_KEY = "beamcart_version"
 CONVENTIONS = "CF-1.8"
 #: Who wrote a file, as figures, movies and ``beamcart --version`` say it.
 SOFTWARE = f"beamcart {__version__}"
+#: What made the data of a NetCDF file unless its writer says otherwise (CF ``source``: the
+#: model and its version).
+SOURCE = (
+    f"{SOFTWARE}: Galerkin model of a flexible cantilever beam carrying a traversing "
+    "spring-mass cart (docs/model.md), integrated by explicit embedded Runge-Kutta"
+)
+#: What every NetCDF file cites (CF ``references``): the thesis the model comes from.
+REFERENCES = (
+    "Vibration Suppression in a Traversing Mass Cantilever Beam System, M.Sc.Eng. thesis "
+    "(Control Engineering), Lakehead University; beamcart's docs/model.md for the model as "
+    "implemented"
+)
 
 
 def record(fields: Mapping[str, Any] | None = None, **more: Any) -> dict[str, Any]:
@@ -59,13 +74,28 @@ def record(fields: Mapping[str, Any] | None = None, **more: Any) -> dict[str, An
     return {VERSION_KEY: __version__, **(fields or {}), **more}
 
 
-def netcdf_attrs(fields: Mapping[str, Any] | None = None, **more: Any) -> dict[str, Any]:
-    """Return the global attributes of a NetCDF file: ``Conventions``, then :func:`record`.
+def netcdf_attrs(
+    fields: Mapping[str, Any] | None = None,
+    *,
+    title: str,
+    source: str = SOURCE,
+    **more: Any,
+) -> dict[str, Any]:
+    """Return the global attributes of a NetCDF file: the CF ones, then :func:`record`.
+
+    The CF 1.8 attributes (section 2.6) come first: ``Conventions``, ``title``, ``history``
+    (``created by beamcart <version>``, with no date: a file's content depends on its inputs
+    alone, so that a resumed sweep's table is identical to an uninterrupted one's and a
+    script writes what the CLI writes), ``source`` and ``references`` (:data:`REFERENCES`).
 
     Parameters
     ----------
     fields : mapping, optional
         The file's own attributes.
+    title : str
+        What the file holds (CF ``title``).
+    source : str
+        What made its data (default :data:`SOURCE`, the full model).
     **more
         Further attributes, after ``fields``.
 
@@ -73,7 +103,14 @@ def netcdf_attrs(fields: Mapping[str, Any] | None = None, **more: Any) -> dict[s
     -------
     dict
     """
-    return {"Conventions": CONVENTIONS, **record(fields, **more)}
+    return {
+        "Conventions": CONVENTIONS,
+        "title": title,
+        "history": f"created by {SOFTWARE}",
+        "source": source,
+        "references": REFERENCES,
+        **record(fields, **more),
+    }
 
 
 def run_description(config_sha256: str) -> str:

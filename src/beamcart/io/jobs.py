@@ -310,11 +310,7 @@ def run(
         t0 = time.perf_counter()
         result = cfg.simulate(progress=progress)
         wall = time.perf_counter() - t0
-        result.to_netcdf(
-            folder / "response.nc",
-            extra_attrs={"config": json.dumps(cfg.to_dict())},
-            outputs=cfg.outputs,
-        )
+        result.to_netcdf(folder / "response.nc", outputs=cfg.outputs)
         summary = record(
             {
                 "config_file": source,

@@ -66,6 +66,8 @@ from .config import ConfigError, RunConfig, parse_config, read_toml
 __all__ = ["EXECUTORS", "Sweep", "SweepInterrupted", "load_sweep", "run_sweep"]
 
 MAX_RUNS = 1_000_000
+#: The CF ``title`` of a sweep's ``table.nc``.
+TABLE_TITLE = "beamcart sweep: the inputs and metrics of each run, one row per run"
 #: Prefix of the columns holding the nondimensional values of an SI sweep.
 NONDIM = "nondim."
 
@@ -458,14 +460,16 @@ def _write_table(
         meta = {"name": k}
         if arr.dtype != object:
             meta.update(_long_name_and_units(k, si))
+        else:  # text: a long name, no units
+            meta["long_name"] = _long_name_and_units(k, si)["long_name"]
             enc = {**enc, "zlib": True, "complevel": 4}
         data[var] = (("run",), arr, meta)
         if enc:
             encoding[var] = enc
     ds = xr.Dataset(
         data,
-        coords={"run": ("run", np.arange(len(rows)), {"long_name": "run index"})},
-        attrs=provenance.netcdf_attrs(attrs),
+        coords={"run": ("run", np.arange(len(rows)), {"long_name": "run index", "units": "1"})},
+        attrs=provenance.netcdf_attrs(attrs, title=TABLE_TITLE),
     )
     atomic_write(
         out / "table.nc", lambda tmp: ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)

@@ -756,16 +756,17 @@ class StateSpace:
             "input": ("input", list(self.inputs)),
             "output": ("output", list(self.outputs)),
         }
-        return xr.Dataset(data, coords=coords, attrs=self._attrs())
+        title = "beamcart linearised model: state-space matrices at one cart state"
+        return xr.Dataset(data, coords=coords, attrs=self._attrs(title))
 
-    def _attrs(self) -> dict[str, Any]:
+    def _attrs(self, title: str) -> dict[str, Any]:
         sysd = {f"system_{k}": v for k, v in self.system.to_dict().items()}
         state = {k: getattr(self, k) for k in ("s", "sdot", "sddot", "kp", "kq", "kdp", "kdq")}
         return {
             **state,
             **sysd,
             "nondimensional": "lengths in l, time in tau, forces in E I / l^2 (eq. 2.1)",
-            **provenance.netcdf_attrs(),
+            **provenance.netcdf_attrs(title=title),
         }
 
 
@@ -1083,7 +1084,7 @@ class FrequencyResponse:
             "input_long_name": _INPUT_LONG[self.input],
             "output": self.output,
             "output_long_name": _OUTPUT_LONG[self.output],
-            **self.state_space._attrs(),
+            **self.state_space._attrs("beamcart frequency response of the linearised model"),
         }
         coord = {"units": "1", "long_name": "angular frequency (units of 1/tau)"}
         return xr.Dataset(data, coords={"omega": ("omega", self.omega, coord)}, attrs=attrs)

@@ -269,6 +269,11 @@ class SolverStats:
 
 
 #: The signals of a :class:`Result` by name: long name and how to get it (``Result.signal``).
+#: The CF ``title`` of ``response.nc`` (:meth:`Result.to_xarray`).
+RESPONSE_TITLE = (
+    "beamcart run: time response of a flexible cantilever beam carrying a traversing "
+    "spring-mass cart"
+)
 #: One table for ``to_xarray``, ``from_netcdf`` and the NetCDF variables.
 VARIABLES: dict[str, tuple[str, Any]] = {
     "p": ("mass displacement along the beam, relative to the cart", lambda r: r.p),
@@ -805,27 +810,26 @@ class Result:
         return out
 
     def attrs(self) -> dict[str, Any]:
-        """Metadata recorded with every export: inputs as JSON, version, stats, hash.
+        """Metadata recorded with every export: the run's inputs once, its statistics, its hash.
 
         Returns
         -------
         dict
+            ``beamcart_version``; ``config_sha256``; ``config``, the JSON of the canonical
+            inputs that hash covers (:func:`run_record`: the sections ``system``, ``motion``,
+            ``initial``, ``controller``, ``solver`` as a config file has them, so
+            ``beamcart.fileio.digest`` of it is ``config_sha256``, except for a run on a user
+            basis, whose table is not stored); ``solver``, the statistics (JSON);
+            ``complete`` (0/1); for an SI run the scales ``scale_length_m``,
+            ``scale_time_s``, ``scale_mass_kg``.
         """
+        record = run_record(self.system, self.motion, self.initial, self.controller, self.options)
         return provenance.record(
             {
                 "config_sha256": self.config_sha256,
-                "system": json.dumps(self.system.to_dict()),
-                "motion": json.dumps(self.motion.to_dict()),
-                "initial": json.dumps(self.initial.to_dict()),
-                "controller": json.dumps(self.controller),
-                "solver_options": json.dumps(self.options.to_dict()),
+                "config": json.dumps(record),
                 "solver": json.dumps(self.stats.to_dict()),
                 "complete": int(self.complete),
-                # NetCDF has no booleans (self_weight): 0/1
-                **{
-                    f"system_{k}": int(v) if isinstance(v, bool) else v
-                    for k, v in self.system.to_dict().items()
-                },
                 **(
                     {}
                     if self.scales is None
@@ -870,7 +874,11 @@ class Result:
             data[name] = (dims, self.signal(name), {"long_name": long_name, "units": "1"})
         coords = {
             "t": ("t", self.t, {"long_name": "nondimensional time t / tau", "units": "1"}),
-            "mode": ("mode", np.arange(1, self.n_modes + 1), {"long_name": "Galerkin mode"}),
+            "mode": (
+                "mode",
+                np.arange(1, self.n_modes + 1),
+                {"long_name": "Galerkin mode number", "units": "1"},
+            ),
         }
         if self.scales is not None:  # an SI run: the time in seconds alongside, on the same axis
             coords["time"] = (
@@ -891,7 +899,8 @@ class Result:
                 f = 1.0 if sc is None else point_scale(q, sc)
                 units = "1" if sc is None else unit
                 data[q] = (("t", "x"), v * f, {"long_name": long_name, "units": units})
-        return xr.Dataset(data, coords=coords, attrs=provenance.netcdf_attrs(self.attrs()))
+        attrs = provenance.netcdf_attrs(self.attrs(), title=RESPONSE_TITLE)
+        return xr.Dataset(data, coords=coords, attrs=attrs)
 
     def signal(self, name: str) -> np.ndarray:
         """One of the signals of :data:`VARIABLES` by name.
@@ -940,20 +949,25 @@ class Result:
         except (OSError, ValueError) as exc:
             raise ValueError(f"{path}: cannot read as NetCDF ({exc})") from None
         a = ds.attrs
-        if "beamcart_version" not in a or "system" not in a:
+        if "beamcart_version" not in a or not ("config" in a or "system" in a):
             raise ValueError(f"{path}: not a beamcart response file (no beamcart attributes)")
+        if "solver_options" in a:  # written before issue #23: one attribute per section
+            inputs = {k: json.loads(a[k]) for k in ("system", "motion", "initial", "controller")}
+            inputs["solver"] = json.loads(a["solver_options"])
+        else:
+            inputs = json.loads(a["config"])
         y = np.column_stack([ds[v].values for v in ("p", "q", "alpha", "pdot", "qdot", "alphadot")])
         diag = np.column_stack([ds[c].values for c in DIAG_COLUMNS])
         return cls(
             t=ds["t"].values,
             y=y,
-            system=System(**json.loads(a["system"])),
-            motion=motion_from_dict(json.loads(a["motion"])),
-            initial=Initial(**json.loads(a["initial"])),
-            controller=json.loads(a["controller"]),
+            system=System(**inputs["system"]),
+            motion=motion_from_dict(inputs["motion"]),
+            initial=Initial(**inputs["initial"]),
+            controller=inputs["controller"],
             stats=SolverStats(**json.loads(a["solver"])),
             diag=diag,
-            options=SolverOptions(**json.loads(a["solver_options"])),
+            options=SolverOptions(**inputs["solver"]),
             config_sha256=str(a.get("config_sha256", "")),
             scales=(
                 Scales(

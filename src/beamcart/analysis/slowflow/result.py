@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numba import njit
 
-from ...core.provenance import netcdf_attrs
+from ...core.provenance import SOFTWARE, netcdf_attrs
 from ...model.params import Scales, System
 from ..metrics import envelope as _metrics_envelope
 from .coefficients import ModalCoefficients, cantilever_basis
@@ -265,7 +265,10 @@ class SlowFlowResult:
         Returns
         -------
         xarray.Dataset
-            Dimensions ``t`` (nodes), ``mode`` (:data:`MODE_NAMES`), ``t_sample``; CF attributes.
+            Dimensions ``node`` (the integration nodes, with their times ``t``: a boundary
+            between pieces of the motion appears twice, so ``t`` is not a coordinate
+            variable, which CF requires to be strictly monotonic), ``mode`` (1, 2, 3, named by
+            the label ``mode_name``, :data:`MODE_NAMES`) and ``t_sample``; CF 1.8 attributes.
         """
         import xarray as xr
 
@@ -273,7 +276,7 @@ class SlowFlowResult:
         r = N_RES
         data: dict[str, Any] = {
             "amplitude": (
-                ("t", "mode"),
+                ("node", "mode"),
                 self.amplitudes,
                 {
                     "units": "1",
@@ -281,12 +284,12 @@ class SlowFlowResult:
                 },
             ),
             "phase": (
-                ("t", "mode"),
+                ("node", "mode"),
                 self.phases,
                 {"units": "rad", "long_name": "slow phase beta_k = arg A_k"},
             ),
             "omega": (
-                ("t", "mode"),
+                ("node", "mode"),
                 self.omega[:, :r],
                 {"units": "1", "long_name": "frozen-state linear frequency Omega_k (rad / tau)"},
             ),
@@ -307,7 +310,7 @@ class SlowFlowResult:
             )
         coords = {
             "t": (
-                "t",
+                "node",
                 self.t,
                 {
                     "units": "1",
@@ -322,13 +325,21 @@ class SlowFlowResult:
             ),
             "mode": (
                 "mode",
-                list(MODE_NAMES),
-                {"long_name": "resonant mode of the frozen-state linear system"},
+                np.arange(1, len(MODE_NAMES) + 1),
+                {"long_name": "resonant mode of the frozen-state linear system", "units": "1"},
+            ),
+            "mode_name": (
+                "mode",
+                np.array(MODE_NAMES, dtype=object),
+                {
+                    "long_name": "name of the resonant mode (1 the p mode, 2 and 3 the upper and "
+                    "lower mode of the (q, beam-1) pair)"
+                },
             ),
         }
         if scales is not None:  # an SI case: the times in seconds alongside, on the same axes
             for name, tt in (("time", self.t), ("time_sample", ts)):
-                dim = "t" if name == "time" else "t_sample"
+                dim = "node" if name == "time" else "t_sample"
                 coords[name] = (
                     dim,
                     scales.time_to_si(tt),
@@ -343,7 +354,11 @@ class SlowFlowResult:
                 "window": self.window,
                 "wall_time": self.wall_time,
                 "model": MODEL,
-            }
+            },
+            title="beamcart slow flow: modal amplitudes and envelopes of the near-resonant "
+            "coupling",
+            source=f"{SOFTWARE}: {MODEL} of the Galerkin model of a cantilever beam carrying a "
+            "traversing spring-mass cart (docs/slowflow.md)",
         )
         if scales is not None:
             attrs.update(
