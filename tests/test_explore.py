@@ -101,6 +101,87 @@ def test_figures_plot_the_envelope_of_the_run():
     assert f["spectrogram"]["data"][0]["type"] == "heatmap"
 
 
+def test_the_travel_time_is_bounded_by_the_budget_and_named(tmp_path):
+    """Issue #23 item 4: 1e5 was accepted (29 s, 2.5 GB); 1e9 was called a t_end error."""
+    from beamcart.apps import explore
+
+    base = load_config(SET2)
+    assert explore.travel_limit(base) == 2000.0  # MAX_SAMPLES samples at sample_dt = 0.01
+    assert explore.MAX_SAMPLES == 200_000 and explore.MAX_STEPS == 500_000
+    budget = explore.budget_text(base)
+    assert "200,000 output samples" in budget and "500,000 solver steps" in budget
+    assert "cart travel time up to 2000" in budget
+    cfg = explore.config_for(base, _values(travel="2000"))
+    assert cfg.t_end == 2000.0 and cfg.t_end / cfg.solver.sample_dt <= explore.MAX_SAMPLES
+    bound = r"\(0, 2000\] \(the upper bound is the explorer's budget of 200,000 output samples"
+    for typed, match in [
+        ("1e5", r"^cart travel time = 100000.0 is outside the allowed range " + bound),
+        ("1e9", r"^cart travel time = 1000000000.0 is outside the allowed range " + bound),
+        ("-1", r"^cart travel time = -1.0 is outside the allowed range \(0, 2000\]"),
+        ("inf", r"^cart travel time must be finite"),
+        ("abc", r"^cart travel time must be a real number, got 'abc'"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            explore.config_for(base, _values(travel=typed))
+
+
+def test_every_run_is_bounded_in_steps_naming_the_field(monkeypatch):
+    from beamcart.apps import explore
+
+    base = load_config(SET2)
+    # refused before it starts: the step estimate of K_dq = 5000 is over the budget (beamcart
+    # run, with its budget of 1e7 steps, would take it: 1.8e6 steps, 5 s)
+    cfg = explore.config_for(base, _values(kdq="5000"))
+    cfg.check()
+    with pytest.raises(ValueError, match=r"^K_dq \(damping of q\) = 5000 needs at least"):
+        explore.simulate_bounded(cfg)
+    # a run the estimate lets through stops at the budget, within it
+    monkeypatch.setattr(explore, "MAX_STEPS", 50_000)
+    cfg = explore.config_for(base, _values(kdq="300"))  # 1.1e5 steps
+    t0 = time.perf_counter()
+    with pytest.raises(RuntimeError, match="the explorer's budget of 50,000 solver steps"):
+        explore.simulate_bounded(cfg)
+    assert time.perf_counter() - t0 < 2.0
+    # within the budget: the run beamcart run makes, under the config's own hash
+    monkeypatch.setattr(explore, "MAX_STEPS", 500_000)
+    small = explore.config_for(base, _values(travel="50"))
+    r = explore.simulate_bounded(small)
+    ref = small.simulate()
+    assert r.complete and r.config_sha256 == ref.config_sha256 == small.digest()
+    np.testing.assert_array_equal(r.tip, ref.tip)
+
+
+def test_a_new_change_cancels_the_run_in_progress():
+    import threading
+
+    from beamcart.apps.explore import _Runner, config_for
+
+    base = load_config(SET2)
+    slow = config_for(base, _values(travel="2000", kdq="250"))  # ~4.4e5 steps, ~1.1 s alone
+    fast = config_for(base, _values(travel="50"))
+    runner = _Runner()
+    runner.result(fast)  # compiled and cached
+    out = {}
+
+    def first():
+        t0 = time.perf_counter()
+        out["slow"] = runner.result(slow)
+        out["slow_s"] = time.perf_counter() - t0
+
+    th = threading.Thread(target=first)
+    th.start()
+    time.sleep(0.4)
+    t0 = time.perf_counter()
+    again = runner.result(fast)  # a newer change (cached): the slow run is cancelled
+    th.join(5.0)
+    assert not th.is_alive()
+    assert again is not None and again.complete
+    assert out["slow"] is None  # overtaken: nothing to draw
+    assert 0.4 <= out["slow_s"] < 0.4 + 0.5, out  # ran until the change, stopped within 0.5 s
+    assert time.perf_counter() - t0 < 0.5
+    assert slow.digest() not in runner.cached()  # a cancelled run is not kept
+
+
 def test_cli_explore_binds_localhost_and_refuses_a_busy_port(capsys):
     args = build_parser().parse_args(["explore"])
     assert args.host == "127.0.0.1"
@@ -207,6 +288,25 @@ def test_explorer_in_a_real_browser(tmp_path):
             _type(drv, "m", "1")
             _type(drv, "kdq", "0.3")
             _wait(lambda: err.text == "" and status.text == first, what="recovery")
+            # issue #23 item 4: the page states its budget; a travel time over it is refused at
+            # once, naming the field (1e5 ran 29 s and grew the server to 2.5 GB)
+            t_typed = time.monotonic()
+            _type(drv, "travel", "1e5")
+            _wait(lambda: err.text.startswith("beamcart: error: cart travel time = 100000.0"),
+                  10, what="the travel-time error")  # fmt: skip
+            assert time.monotonic() - t_typed < 5 and "budget" in err.text
+            budget = drv.find_element("id", "budget").text
+            assert "200,000 output samples" in budget and "500,000 solver steps" in budget
+            assert _plotted_envelope(drv)[1] == e0
+            # a change while a run is in progress: the newest one is drawn, and stays
+            _type(drv, "travel", "2000")
+            _type(drv, "travel", "400")
+            _wait(lambda: err.text == "" and status.text == first, what="the newest change")
+            time.sleep(1.5)  # long enough for the 2000-unit run to have finished
+            assert status.text == first and _plotted_envelope(drv)[1] == e0
+            with open(f"/proc/{proc.pid}/status") as st:
+                peak_kb = int(next(x for x in st if x.startswith("VmHWM")).split()[1])
+            assert peak_kb < 1_000_000, f"the server grew to {peak_kb / 1e6:.2f} GB"
             # the animation on demand: a GIF of the plotted run appears in the page
             drv.find_element("id", "animate").click()
             movie = drv.find_element("id", "movie")

@@ -6,7 +6,9 @@ resonance controller or constant gains at the base config's springs), the cart's
 change builds a config mapping from the base config and the fields, validates it with
 :func:`beamcart.config.parse_config` (so a bad value gives the same one-line message as the
 CLI, ``beamcart: error: [section] field = ... must be ...``, shown in the page while the last
-good result stays on screen), simulates it and redraws the time response with the tip envelope
+good result stays on screen), simulates it within the explorer's budget (:data:`MAX_SAMPLES`
+output samples, :data:`MAX_STEPS` solver steps: :func:`simulate_bounded`; a newer change
+cancels the run in progress) and redraws the time response with the tip envelope
 (:func:`beamcart.metrics.envelope`), the energy partition (springs at controlled stiffness) and
 the spectrogram of the tip (:func:`beamcart.spectral.spectrogram`); the button renders a short
 GIF of the current run (:func:`beamcart.animate.animate`) on demand.
@@ -21,9 +23,11 @@ from __future__ import annotations
 
 import base64
 import copy
+import dataclasses
 import tempfile
 import threading
 import time
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
@@ -31,14 +35,36 @@ import numpy as np
 
 from ..analysis import metrics, spectral
 from ..io.config import RunConfig, parse_config
-from ..model.params import FORMULATIONS
+from ..model.params import FORMULATIONS, check_real
+from ..solvers.checks import REFUSE_FACTOR
 
-__all__ = ["CONTROLS", "DEFAULT_HOST", "build_app", "config_for", "figures", "run", "serve"]
+__all__ = [
+    "CONTROLS",
+    "DEFAULT_HOST",
+    "MAX_SAMPLES",
+    "MAX_STEPS",
+    "budget_text",
+    "build_app",
+    "config_for",
+    "figures",
+    "run",
+    "serve",
+    "simulate_bounded",
+    "travel_limit",
+]
 
 #: Where the explorer listens unless told otherwise (never the network by default).
 DEFAULT_HOST = "127.0.0.1"
 #: Points per trace sent to the browser (the run's samples are decimated to about this many).
 MAX_POINTS = 4000
+#: The explorer's budget per run, so that a change is answered within about two seconds and
+#: the server stays small (``beamcart run`` has its own, larger limits): output sample
+#: intervals (t_end / sample_dt; 200,000 samples take ~70 MB and 0.3 s on Set 2) ...
+MAX_SAMPLES = 200_000
+#: ... and solver steps (about 3.5 us each on Set 2: 500,000 steps ~1.8 s). Runs whose step
+#: estimate exceeds it are refused before they start (:func:`beamcart.solvers.checks.
+#: step_estimate`, as ``check_feasible`` does for ``max_steps``); a run that reaches it stops.
+MAX_STEPS = 500_000
 #: The text fields: id -> (label, where it goes in the config mapping).
 CONTROLS: dict[str, tuple[str, str]] = {
     "m": ("mass ratio m", "system.m"),
@@ -91,6 +117,45 @@ def _travel(motion: dict[str, Any]) -> float:
     return float(motion.get("t3", motion.get("T", 400.0)))
 
 
+def travel_limit(base: RunConfig) -> float:
+    """Return the longest cart travel time the explorer runs from ``base``.
+
+    The run lasts ``base.t_end`` scaled with the travel time, sampled at ``base``'s
+    ``sample_dt``: the longest travel gives :data:`MAX_SAMPLES` sample intervals.
+
+    Parameters
+    ----------
+    base : RunConfig
+        The starting config (a trapezoid traverse).
+
+    Returns
+    -------
+    float
+    """
+    t3 = _travel(base.to_dict()["motion"])
+    return t3 * MAX_SAMPLES * base.solver.sample_dt / base.t_end
+
+
+def budget_text(base: RunConfig) -> str:
+    """Return the line in which the page states its budget.
+
+    Parameters
+    ----------
+    base : RunConfig
+        The starting config.
+
+    Returns
+    -------
+    str
+    """
+    return (
+        f"Each run is bounded: at most {MAX_SAMPLES:,} output samples (a cart travel time up to "
+        f"{travel_limit(base):g} at sample_dt = {base.solver.sample_dt:g}) and {MAX_STEPS:,} "
+        "solver steps (about 2 s); a new change cancels the run in progress. beamcart run has "
+        "no such budget."
+    )
+
+
 def config_for(base: RunConfig, values: dict[str, Any]) -> RunConfig:
     """Build the run config of the explorer's fields on top of ``base`` (validated).
 
@@ -109,9 +174,10 @@ def config_for(base: RunConfig, values: dict[str, Any]) -> RunConfig:
 
     Raises
     ------
-    beamcart.config.ConfigError
-        (a ValueError) naming the section and field, as ``beamcart run`` would for the same
-        value in a config file.
+    ValueError
+        A :class:`beamcart.config.ConfigError` naming the section and field, as
+        ``beamcart run`` would for the same value in a config file; for the travel time, a
+        message naming that field and its range, up to :func:`travel_limit`.
     """
     d = copy.deepcopy(base.to_dict())
     d["system"]["m"] = _number(values["m"])
@@ -126,16 +192,20 @@ def config_for(base: RunConfig, values: dict[str, Any]) -> RunConfig:
     ctl["kdp"] = _number(values["kdp"])
     ctl["kdq"] = _number(values["kdq"])
     d["controller"] = ctl
-    travel = _number(values["travel"])
     mot = d["motion"]
     if mot.get("kind") == "trapezoid":
-        t3 = float(mot["t3"])
-        if isinstance(travel, float) and travel > 0:
-            f = travel / t3
-            mot.update(t1=mot["t1"] * f, t2=mot["t2"] * f, t3=travel)
-            d["solver"]["t_end"] = base.t_end * f
-        else:
-            mot["t3"] = travel  # let the motion's own check name the bad value
+        budget = (
+            f"the explorer's budget of {MAX_SAMPLES:,} output samples per run, at sample_dt = "
+            f"{base.solver.sample_dt:g}"
+        )
+        label = CONTROLS["travel"][0]  # the field as the page names it, not [motion] t3
+        travel = check_real(
+            label, _number(values["travel"]), lo=0.0, lo_open=True, hi=travel_limit(base),
+            hi_from=budget,
+        )  # fmt: skip
+        f = travel / float(mot["t3"])
+        mot.update(t1=mot["t1"] * f, t2=mot["t2"] * f, t3=travel)
+        d["solver"]["t_end"] = base.t_end * f
     return parse_config(d)
 
 
@@ -272,26 +342,147 @@ def _error_text(exc: BaseException) -> str:
     return f"beamcart: error: {exc}"
 
 
-class _Cache:
-    """The last few runs by config hash (the animation button re-uses the plotted run)."""
+#: The fields a step estimate can blame (``stiffest_rate``'s names), by key of :data:`CONTROLS`.
+_RATE_FIELDS = {"the damping gain kdp": "kdp", "the damping gain kdq": "kdq"}
+
+
+def simulate_bounded(cfg: RunConfig, cancel: threading.Event | None = None) -> Any:
+    """Simulate a config within the explorer's budget (:data:`MAX_SAMPLES`, :data:`MAX_STEPS`).
+
+    The run is the one ``beamcart run`` makes (same checks, samples and hash), except that it
+    is refused when its step estimate is over :data:`MAX_STEPS` and stops if it reaches it.
+
+    Parameters
+    ----------
+    cfg : RunConfig
+        The run.
+    cancel : threading.Event, optional
+        Set it to stop the run at its next check (between compiled calls, about every 0.1 s):
+        the result is then incomplete, ``interrupted by the user``.
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    ValueError
+        For a run over the budget, naming the field to change (and whatever ``beamcart run``
+        refuses, with its message).
+    RuntimeError
+        If the run stopped at the step budget or failed (not when cancelled).
+    """
+    from ..solvers.checks import step_estimate
+    from ..solvers.simulate import finish, integrate_prepared, prepare
+
+    t_end, dt = cfg.t_end, cfg.solver.sample_dt
+    if t_end / dt > MAX_SAMPLES * (1 + 1e-12):
+        raise ValueError(
+            f"t_end = {t_end:g} at sample_dt = {dt:g} gives {t_end / dt:.3g} output samples, "
+            f"more than the explorer's budget of {MAX_SAMPLES:,} per run"
+        )
+    ctl = cfg.bound_controller
+    prep = prepare(cfg.plant_system, cfg.motion, cfg.initial, None, ctl, solver=cfg.solver)
+    opts = dataclasses.replace(prep.options, max_steps=min(prep.options.max_steps, MAX_STEPS))
+    stab, acc, rate, what = step_estimate(prep.kernel, t_end, opts, prep.sampled)
+    if stab > MAX_STEPS or acc > REFUSE_FACTOR * MAX_STEPS:
+        key = _RATE_FIELDS.get(what)
+        who = "this run" if key is None else f"{CONTROLS[key][0]} = {getattr(ctl, key):g}"
+        fix = "shorten the cart travel time" if key is None else "lower it"
+        raise ValueError(
+            f"{who} needs at least {stab:.3g} solver steps for stability and about {acc:.3g} "
+            f"for rtol = {opts.rtol:g} over t = 0..{t_end:g} ({what} has rate {rate:.3g} per "
+            f"unit time), over the explorer's budget of {MAX_STEPS:,} steps per run; {fix}"
+        )
+    wall = integrate_prepared(
+        dataclasses.replace(prep, options=opts), interrupted=cancel or threading.Event()
+    )
+    r = finish(prep, wall, cfg.scales)  # under the config's own options: its own hash
+    if not r.complete and not (cancel is not None and cancel.is_set()):
+        if r.stats.steps >= opts.max_steps:
+            raise RuntimeError(
+                f"the run used the explorer's budget of {MAX_STEPS:,} solver steps by t = "
+                f"{float(r.t[-1]):g} of {t_end:g}; lower "
+                "the damping gains or shorten the cart travel time"
+            )
+        raise RuntimeError(f"the run stopped early: {r.stats.message}")
+    return r
+
+
+class _Runner:
+    """The explorer's simulations: one at a time, bounded, the newest change first.
+
+    Every change takes a new generation and cancels the run in progress (its ``cancel`` event,
+    which :func:`simulate_bounded` checks about every 0.1 s); a request overtaken by a newer
+    one gets None (nothing to draw). Finished runs are kept by config hash (the last ``size``),
+    so the animation button re-uses the plotted run.
+    """
 
     def __init__(self, size: int = 4) -> None:
-        self._data: dict[str, Any] = {}
+        self._done: OrderedDict[str, Any] = OrderedDict()
         self._size = size
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # guards the fields
+        self._one = threading.Lock()  # one simulation at a time (memory, cores)
+        self._generation = 0
+        self._cancel: threading.Event | None = None
 
-    def get(self, cfg: RunConfig) -> Any:
+    def cached(self) -> list[str]:
+        """Return the config hashes of the kept runs, oldest first."""
+        with self._lock:
+            return list(self._done)
+
+    def supersede(self) -> int:
+        """Start a new generation: cancel the run in progress; return the generation."""
+        with self._lock:
+            self._generation += 1
+            if self._cancel is not None:
+                self._cancel.set()
+            return self._generation
+
+    def result(self, cfg: RunConfig, newest: bool = True) -> Any:
+        """Return the run of ``cfg``, or None if a newer change overtook it.
+
+        Parameters
+        ----------
+        cfg : RunConfig
+            The run.
+        newest : bool
+            A change of the fields (it cancels the run in progress); False for a request that
+            only needs a run (the animation), which a newer change cancels in turn.
+
+        Returns
+        -------
+        Result or None
+        """
         key = cfg.digest()
+        if newest:
+            gen = self.supersede()
+        else:
+            with self._lock:
+                gen = self._generation
         with self._lock:
-            if key in self._data:
-                return self._data[key]
-        r = cfg.simulate()
-        if not r.complete:
-            raise RuntimeError(f"the run stopped early: {r.stats.message}")
+            if key in self._done:
+                self._done.move_to_end(key)
+                return self._done[key]
+        with self._one:
+            with self._lock:
+                if key in self._done:
+                    return self._done[key]
+                if gen != self._generation:
+                    return None
+                cancel = self._cancel = threading.Event()
+            try:
+                r = simulate_bounded(cfg, cancel)
+            finally:
+                with self._lock:
+                    if self._cancel is cancel:
+                        self._cancel = None
+        if cancel.is_set():
+            return None
         with self._lock:
-            self._data[key] = r
-            while len(self._data) > self._size:
-                self._data.pop(next(iter(self._data)))
+            self._done[key] = r
+            while len(self._done) > self._size:
+                self._done.popitem(last=False)
         return r
 
 
@@ -321,7 +512,7 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
             SolverOptions(t_end=400.0, rtol=1e-8, atol=1e-11, sample_dt=0.01)
         )
     start = base_values(base)
-    cache = _Cache()
+    runner = _Runner()
     app = dash.Dash(__name__, title=title, serve_locally=True)
     field_style = {"width": "7em", "marginRight": "1.2em"}
     fields: list[Any] = []
@@ -371,6 +562,11 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
             html.H3("beamcart explorer: cantilever with a traversing spring-mass cart"),
             html.Div(fields, style={"display": "flex", "alignItems": "end", "flexWrap": "wrap"}),
             html.Div(
+                budget_text(base),
+                id="budget",
+                style={"fontSize": "12px", "color": "#555", "marginTop": "0.4em"},
+            ),
+            html.Div(
                 id="error",
                 role="alert",
                 style={
@@ -415,12 +611,18 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
         inputs,
     )
     def _redraw(*args: Any) -> Any:
+        nu = dash.no_update
         try:
             cfg = config_for(base, values(*args))
-            r = cache.get(cfg)
-        except (ValueError, RuntimeError) as exc:
-            nu = dash.no_update
+        except ValueError as exc:
+            runner.supersede()  # a change all the same: the run in progress is not wanted
             return nu, nu, nu, nu, _error_text(exc)
+        try:
+            r = runner.result(cfg)
+        except (ValueError, RuntimeError) as exc:
+            return nu, nu, nu, nu, _error_text(exc)
+        if r is None:  # overtaken by a newer change, whose request draws
+            return nu, nu, nu, nu, nu
         f = figures(r)
         return f["response"], f["energy"], f["spectrogram"], f["status"], ""
 
@@ -436,9 +638,11 @@ def build_app(base: RunConfig | None = None, title: str = "beamcart explorer") -
         from ..viz.animate import animate
 
         try:
-            r = cache.get(config_for(base, values(*args)))
+            r = runner.result(config_for(base, values(*args)), newest=False)
         except (ValueError, RuntimeError) as exc:
             return dash.no_update, _error_text(exc)
+        if r is None:
+            return dash.no_update, "cancelled by a newer change"
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / "movie.gif"
