@@ -237,3 +237,24 @@ def test_response_nc_stores_the_config_once_and_proves_its_hash(written):
     assert sections == [] and not [k for k in a if k.startswith("system_")], sorted(a)
     assert "steps" in json.loads(a["solver"]) and "max_steps" not in json.loads(a["solver"])
     assert [k for k in a if "config" in k] == ["config_sha256", "config"]
+
+
+def test_a_response_nc_of_the_earlier_layout_still_loads(written, tmp_path):
+    """Files written before issue #23 kept each section in its own attribute: still readable."""
+    import xarray as xr
+
+    import beamcart as bc
+
+    new = bc.load(written["response.nc"])
+    with xr.open_dataset(written["response.nc"], engine="h5netcdf") as ds:
+        old = ds.load()
+    rec = json.loads(old.attrs["config"])
+    for key in ("system", "motion", "initial", "controller"):
+        old.attrs[key] = json.dumps(rec[key])
+    old.attrs["solver_options"] = json.dumps(rec["solver"])
+    old.attrs["config"] = json.dumps({"system": {"m": 1.0}})  # the CLI's config-file form
+    old.to_netcdf(tmp_path / "old.nc", engine="h5netcdf")
+    back = bc.load(tmp_path / "old.nc")
+    assert back.config_sha256 == new.config_sha256 and back.system == new.system
+    assert back.options == new.options and back.controller == new.controller
+    np.testing.assert_array_equal(back.tip, new.tip)
