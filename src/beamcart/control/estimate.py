@@ -224,8 +224,13 @@ def _window(n: int, harmonics: int, detrend: str) -> _Window:
 def _check_band(band: Any, hi_limit: float, name: str = "band") -> tuple[float, float]:
     if not isinstance(band, tuple | list | np.ndarray) or len(band) != 2:
         raise ValueError(f"{name} must be a pair (lo, hi), got {band!r}")
-    lo = check_real(f"{name}[0]", band[0], lo=0.0, lo_open=True, hi=hi_limit, hi_open=True)
-    hi = check_real(f"{name}[1]", band[1], lo=lo, lo_open=True, hi=hi_limit)
+    nyq = "the Nyquist frequency pi / dt"
+    lo = check_real(
+        f"{name}[0]", band[0], lo=0.0, lo_open=True, hi=hi_limit, hi_open=True, hi_from=nyq
+    )
+    hi = check_real(
+        f"{name}[1]", band[1], lo=lo, lo_open=True, hi=hi_limit, lo_from=f"{name}[0]", hi_from=nyq
+    )
     return lo, hi
 
 
@@ -965,10 +970,14 @@ class Track:
 
         from ..core.provenance import netcdf_attrs
 
-        rad = "rad per unit nondimensional time"
+        rad = "1"  # rad per unit of tau: nondimensional ("tau" is no udunits unit)
         return xr.Dataset(
             {
-                "omega_hat": ("t", self.value, {"long_name": "estimated frequency", "units": rad}),
+                "omega_hat": (
+                    "t",
+                    self.value,
+                    {"long_name": "estimated frequency (rad / tau)", "units": rad},
+                ),
                 "confidence": (
                     "t",
                     self.confidence,
@@ -977,11 +986,18 @@ class Track:
                 "omega_std": (
                     "t",
                     self.std,
-                    {"long_name": "nominal standard deviation of the estimate", "units": rad},
+                    {
+                        "long_name": "nominal standard deviation of the estimate (rad / tau)",
+                        "units": rad,
+                    },
                 ),
             },
             coords={"t": ("t", self.t, {"long_name": "nondimensional time t / tau", "units": "1"})},
-            attrs=netcdf_attrs(lag=self.lag, estimator=json.dumps(self.estimator)),
+            attrs=netcdf_attrs(
+                lag=self.lag,
+                estimator=json.dumps(self.estimator),
+                title="beamcart frequency estimate tracked along a run",
+            ),
         )
 
     def plot(self, ax: Any = None, reference: Any = None) -> Figure:
