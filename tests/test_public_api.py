@@ -149,3 +149,14 @@ def test_import_beamcart_leaves_numba_settings_alone():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "True"
+
+
+def test_an_unwritable_cache_folder_is_said_once_at_import(tmp_path):
+    bad = tmp_path / "afile"
+    bad.write_text("not a folder")
+    env = {**__import__("os").environ, "BEAMCART_CACHE_DIR": str(bad)}
+    out = subprocess.run(
+        [sys.executable, "-c", "import beamcart"], capture_output=True, text=True, env=env
+    )
+    assert out.returncode == 0
+    assert out.stderr.count("cannot write the compiled-code cache") == 1

@@ -27,6 +27,7 @@ import hashlib
 import os
 import re
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,17 @@ def install() -> None:
     if any(getattr(c, "_beamcart", False) for c in classes):
         return
     folder = cache_dir()
+    try:  # say once, not on every compile, when the cache cannot be written
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as exc:
+        warnings.warn(
+            f"cannot write the compiled-code cache {folder} ({exc.strerror or exc}): numba's "
+            "own cache places apply, or every run compiles afresh; set BEAMCART_CACHE_DIR to a "
+            "writable folder",
+            RuntimeWarning,
+            stacklevel=2,
+        )
 
     class BeamcartCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
         """numba cache locator: beamcart's files, in :func:`cache_dir`."""
