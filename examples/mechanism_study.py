@@ -85,8 +85,16 @@ def study() -> dict[str, Any]:
     return {name: {"config": c, "changes": ch, **run(c, ch)} for name, c, ch in CASES}
 
 
+#: 10 atol of the configs (atol 1e-11): an envelope below it is not a measurement.
+FLOOR = 1e-10
+
+
 def _g(x: float | None, fmt: str = ".3g") -> str:
     return "never" if x is None else format(x, fmt)
+
+
+def _env(x: float | None) -> str:
+    return "< 1e-10 (floor)" if x is not None and x < FLOOR else _g(x)
 
 
 def table(res: dict[str, Any]) -> str:
@@ -99,7 +107,7 @@ def table(res: dict[str, Any]) -> str:
     for name, r in res.items():
         env = r["tip_envelope"]
         rows.append(
-            f"| {name} | {_g(env['100'])} | {_g(env['200'])} | {_g(env['400'])} | "
+            f"| {name} | {_env(env['100'])} | {_env(env['200'])} | {_env(env['400'])} | "
             f"{_g(r['settling'], '.1f')} | {_g(r['peak_p'])} | {_g(r['peak_q'])} | "
             f"{_g(r['max_p_energy_share'])} |"
         )
